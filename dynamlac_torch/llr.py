@@ -1,0 +1,448 @@
+"""Locally linear regression (LLR) memory, batched over B independent learners (SPEC.md §5).
+
+Symbols:
+    B   learners in the batch          N   capacity (rows per learner)
+    n   input dimension                ℓ   output dimension
+    k   neighbours per query           k_eff = min(k, count)
+    λ   ridge on all n+1 coefficients (the bias included)
+
+A query at q finds the k_eff nearest stored inputs (exact brute force, ``torch.cdist``), fits the
+affine model y ≈ [x, 1]·β on them by ridge least squares (``torch.linalg.lstsq`` on the
+augmented system [A; √λ·I]·β = [B; 0], driver ``gels``) and answers ŷ = [q, 1]·β. Only that last
+product uses the live query, so autograd through ``value`` returns exactly the local slopes
+(SPEC.md §5.3). A memory that holds ≤ 4·n samples answers 0.
+
+Insertion smooths the neighbours' outputs towards the local model, updates the EVENLY relevances
+and, once the memory is full, replaces the most crowded row only if the new sample is less
+crowded (SPEC.md §5.5). All state is in buffers; all writes are in place under ``no_grad``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from ._validation import check_choice, check_int, check_nonnegative, check_positive, check_tensor
+
+__all__ = ["LLR", "LLRQuery"]
+
+WEIGHTINGS = ("uniform", "gaussian")
+SMOOTHINGS = ("simultaneous", "sequential")
+
+
+@dataclass
+class LLRQuery:
+    """Answer of :meth:`LLR.query` for queries ``q`` of shape [B, n] or [B, M, n].
+
+    Below, ``...`` is empty for [B, n] queries and ``M`` for [B, M, n] queries.
+
+    Attributes:
+        value: [B, ..., ℓ] prediction ŷ = [q, 1]·β (differentiable in q).
+        slopes: [B, ..., ℓ, n] local slopes J = ∂ŷ/∂q.
+        bias: [B, ..., ℓ] bias row of β (ŷ = J·q + bias).
+        indices: [B, ..., k] neighbour rows (meaningful where ``valid``).
+        valid: [B, ..., k] bool, the k_eff valid neighbours (all False while count ≤ 4·n).
+        distances: [B, ..., k] Euclidean distances to the neighbours (+inf where invalid).
+        k_eff: [B] int64, min(k, count), 0 while the memory cannot answer.
+        variance: [B, ..., ℓ] residual variance of the fit (SPEC.md §5.4), or None if not asked.
+        mean_distance: [B, ...] mean distance to the valid neighbours, or None if not asked.
+        beta: [B, ..., n+1, ℓ] the fitted coefficients (detached).
+    """
+
+    value: torch.Tensor
+    slopes: torch.Tensor
+    bias: torch.Tensor
+    indices: torch.Tensor
+    valid: torch.Tensor
+    distances: torch.Tensor
+    k_eff: torch.Tensor
+    variance: torch.Tensor | None
+    mean_distance: torch.Tensor | None
+    beta: torch.Tensor
+
+
+class LLR(nn.Module):
+    """A batch of B LLR memories with fixed capacity N (SPEC.md §5).
+
+    Args:
+        batch_size: B ≥ 1 independent memories.
+        capacity: N ≥ 1 rows per memory.
+        in_dim: n ≥ 1.
+        out_dim: ℓ ≥ 1.
+        k: neighbours, 2 ≤ k ≤ N.
+        ridge: λ ≥ 0 on all n+1 coefficients (default 1e-6). With λ = 0 the fit of a
+            rank-deficient neighbourhood is undefined; keep it positive.
+        weighting: ``"uniform"`` (LLR: actor, critic) or ``"gaussian"`` (LWR: process model,
+            w_i = √exp(−(d_i/h)²), h = max d_i + ``bandwidth_offset``).
+        smoothing: ``"simultaneous"`` (default) or ``"sequential"`` neighbour smoothing on insert.
+        bandwidth_offset: > 0, added to the largest neighbour distance for the Gaussian bandwidth.
+        min_samples_factor: a memory answers only when count > factor·n (default 4).
+        dtype: float dtype of the memory and of every query.
+        device: torch device.
+
+    Buffers:
+        inputs [B, N, n], outputs [B, N, ℓ], relevance [B, N], count [B] (int64).
+    """
+
+    inputs: torch.Tensor
+    outputs: torch.Tensor
+    relevance: torch.Tensor
+    count: torch.Tensor
+
+    def __init__(
+        self,
+        batch_size: int,
+        capacity: int,
+        in_dim: int,
+        out_dim: int,
+        k: int,
+        *,
+        ridge: float = 1e-6,
+        weighting: str = "uniform",
+        smoothing: str = "simultaneous",
+        bandwidth_offset: float = 0.01,
+        min_samples_factor: int = 4,
+        dtype: torch.dtype = torch.float64,
+        device: torch.device | str | None = None,
+    ) -> None:
+        super().__init__()
+        self.batch_size = check_int("batch_size", batch_size, 1)
+        self.capacity = check_int("capacity", capacity, 1)
+        self.in_dim = check_int("in_dim", in_dim, 1)
+        self.out_dim = check_int("out_dim", out_dim, 1)
+        if capacity < 2:
+            raise ValueError(f"capacity must be >= 2 so that k in [2, capacity] exists, got {capacity}")
+        self.k = check_int("k", k, 2, capacity)
+        self.ridge = check_nonnegative("ridge", ridge)
+        self.weighting = check_choice("weighting", weighting, WEIGHTINGS)
+        self.smoothing = check_choice("smoothing", smoothing, SMOOTHINGS)
+        self.bandwidth_offset = check_positive("bandwidth_offset", bandwidth_offset)
+        self.min_samples_factor = check_int("min_samples_factor", min_samples_factor, 0)
+        if dtype not in (torch.float32, torch.float64):
+            raise TypeError(f"dtype must be torch.float32 or torch.float64, got {dtype}")
+        self.dtype = dtype
+        B, N = batch_size, capacity
+        self.register_buffer("inputs", torch.zeros(B, N, in_dim, dtype=dtype, device=device))
+        self.register_buffer("outputs", torch.zeros(B, N, out_dim, dtype=dtype, device=device))
+        self.register_buffer("relevance", torch.zeros(B, N, dtype=dtype, device=device))
+        self.register_buffer("count", torch.zeros(B, dtype=torch.int64, device=device))
+
+    def extra_repr(self) -> str:
+        return (
+            f"B={self.batch_size}, N={self.capacity}, n={self.in_dim}, l={self.out_dim}, "
+            f"k={self.k}, weighting={self.weighting!r}, smoothing={self.smoothing!r}"
+        )
+
+    @property
+    def min_samples(self) -> int:
+        """A memory answers only when count > this number (4·n by default)."""
+        return self.min_samples_factor * self.in_dim
+
+    # ------------------------------------------------------------------------------------------
+    # Public API
+    # ------------------------------------------------------------------------------------------
+    def query(
+        self, x: torch.Tensor, *, diagnostics: bool = False, validate: bool = True
+    ) -> LLRQuery:
+        """Predict at ``x`` [B, n] or [B, M, n] (SPEC.md §5.2–§5.4).
+
+        Args:
+            x: queries in the memory's dtype; may require grad (``value`` is differentiable).
+            diagnostics: also compute ``variance`` and ``mean_distance`` (the model's trust test).
+            validate: check shape, dtype and finiteness of ``x`` (internal callers skip it).
+        """
+        if validate:
+            self._check_query(x)
+        single = x.dim() == 2
+        q = x.unsqueeze(1) if single else x
+        res = self._query(q, diagnostics=diagnostics)
+        if single:
+            res = _squeeze_query(res)
+        return res
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """``query(x).value`` — lets the memory sit inside TensorDictModules."""
+        return self.query(x).value
+
+    @torch.no_grad()
+    def insert(
+        self,
+        x: torch.Tensor,
+        y: torch.Tensor,
+        mask: torch.Tensor | None = None,
+        *,
+        neighbours: LLRQuery | None = None,
+        validate: bool = True,
+    ) -> torch.Tensor:
+        """Insert one sample per learner (SPEC.md §5.5): smoothing, relevance, EVENLY slot.
+
+        Args:
+            x: [B, n] input.
+            y: [B, ℓ] output, stored as given (callers clamp).
+            mask: [B] bool; learners with False are untouched. Default: all.
+            neighbours: a :meth:`query` result at the same ``x`` [B, n] on the current memory,
+                to reuse its neighbour search (and, for uniform weights, its fit).
+            validate: check the arguments.
+
+        Returns:
+            [B] int64 slot written per learner, −1 when rejected or masked out.
+        """
+        B, n, l = self.batch_size, self.in_dim, self.out_dim
+        if validate:
+            check_tensor("x", x, shape=(B, n), dtype=self.dtype)
+            check_tensor("y", y, shape=(B, l), dtype=self.dtype)
+            if mask is not None:
+                check_tensor("mask", mask, shape=(B,), dtype=torch.bool)
+        if neighbours is None:
+            neighbours = _squeeze_query(self._query(x.unsqueeze(1), diagnostics=False))
+        idx, valid, dist = neighbours.indices, neighbours.valid, neighbours.distances
+        if mask is not None:
+            valid = valid & mask[:, None]
+        else:
+            mask = torch.ones(B, dtype=torch.bool, device=x.device)
+        k_eff = valid.sum(-1)                                   # [B]
+        xk = _gather_rows(self.inputs, idx)                     # [B, k, n]
+        # Pairwise distances inside K: relevances and the Gaussian smoothing bandwidths.
+        dkk = torch.cdist(xk, xk, compute_mode="donot_use_mm_for_euclid_dist")  # [B, k, k]
+        self._smooth(x, xk, idx, valid, dkk, neighbours)
+        # EVENLY relevance (SPEC.md §5.5 step 3): mean distance to the members of K.
+        denom = k_eff.clamp(min=1).to(self.dtype)
+        rel_k = (dkk * valid[:, None, :]).sum(-1) / denom[:, None]          # [B, k]
+        _scatter_rows(self.relevance.unsqueeze(-1), idx, valid, rel_k.unsqueeze(-1))
+        rel_new = torch.where(valid, dist, torch.zeros_like(dist)).sum(-1) / denom  # [B]
+        # Slot (step 4): append while not full, else evict the lowest-index most crowded row
+        # only if the new sample is less crowded than it.
+        full = self.count >= self.capacity
+        min_rel, min_pos = self.relevance.min(dim=1)
+        accept = mask & (~full | (rel_new > min_rel))
+        pos = torch.where(full, min_pos, self.count.clamp(max=self.capacity - 1))
+        self.count.add_((mask & ~full).to(self.count.dtype))
+        pos = torch.where(accept, pos, torch.full_like(pos, -1))
+        # Store (step 5) without host syncs: rejected learners rewrite their own row.
+        row = pos.clamp(min=0)[:, None]
+        ok = accept[:, None]
+        _scatter_rows(self.inputs, row, ok, x.unsqueeze(1))
+        _scatter_rows(self.outputs, row, ok, y.unsqueeze(1))
+        _scatter_rows(self.relevance.unsqueeze(-1), row, ok, rel_new[:, None, None])
+        return pos
+
+    @torch.no_grad()
+    def add_to(
+        self,
+        indices: torch.Tensor,
+        delta: torch.Tensor,
+        low: float,
+        high: float,
+        valid: torch.Tensor | None = None,
+    ) -> None:
+        """Set update (SPEC.md §5.6): y_p ← clamp(y_p + Δ, low, high) once per distinct p.
+
+        Args:
+            indices: [B, m] int64 rows; entries < 0 are ignored.
+            delta: [B, ℓ] (or [B] for ℓ = 1) increment per learner.
+            low, high: clamp bounds of the updated rows.
+            valid: [B, m] bool, which entries take part (default: ``indices >= 0``).
+        """
+        if valid is None:
+            valid = indices >= 0
+        else:
+            valid = valid & (indices >= 0)
+        if delta.dim() == 1:
+            delta = delta[:, None]
+        old = _gather_rows(self.outputs, indices.clamp(min=0))
+        new = (old + delta[:, None, :]).clamp(low, high)
+        # A row listed twice gathers the same old value and so writes the same new one: the set
+        # semantics come for free, no de-duplication needed.
+        _scatter_rows(self.outputs, indices.clamp(min=0), valid, new)
+
+    @torch.no_grad()
+    def add_all(self, delta: torch.Tensor, low: float, high: float) -> None:
+        """Full-memory update (SPEC.md §5.6): y_i ← clamp(y_i + Δ_i, low, high) for all N rows.
+
+        Args:
+            delta: [B, N] (broadcast over ℓ) or [B, N, ℓ].
+        """
+        if delta.dim() == 2:
+            delta = delta.unsqueeze(-1)
+        torch.clamp(self.outputs + delta, low, high, out=self.outputs)
+
+    @torch.no_grad()
+    def reset(self, mask: torch.Tensor | None = None) -> None:
+        """Empty the memories of the learners in ``mask`` [B] bool (default all)."""
+        if mask is None:
+            mask = torch.ones(self.batch_size, dtype=torch.bool, device=self.count.device)
+        keep = ~mask
+        self.inputs.mul_(keep[:, None, None])
+        self.outputs.mul_(keep[:, None, None])
+        self.relevance.mul_(keep[:, None])
+        self.count.mul_(keep)
+
+    # ------------------------------------------------------------------------------------------
+    # Internals (shapes with an explicit M axis)
+    # ------------------------------------------------------------------------------------------
+    def _check_query(self, x: torch.Tensor) -> None:
+        if not isinstance(x, torch.Tensor):
+            raise TypeError(f"x must be a torch.Tensor, got {type(x).__name__}")
+        if x.dim() == 2:
+            check_tensor("x", x, shape=(self.batch_size, self.in_dim), dtype=self.dtype)
+        else:
+            check_tensor("x", x, shape=(self.batch_size, None, self.in_dim), dtype=self.dtype)
+
+    def _search(self, q: torch.Tensor):
+        """kNN over the filled rows. q: [B, M, n] detached → (dist, idx, valid) each [B, M, k]."""
+        B, N, k = self.batch_size, self.capacity, self.k
+        d = torch.cdist(q, self.inputs, compute_mode="donot_use_mm_for_euclid_dist")  # [B, M, N]
+        filled = torch.arange(N, device=q.device)[None, :] < self.count[:, None]      # [B, N]
+        d = d.masked_fill(~filled[:, None, :], math.inf)
+        dist, idx = d.topk(k, dim=-1, largest=False, sorted=True)
+        answers = self.count > self.min_samples
+        k_eff = torch.where(answers, self.count.clamp(max=k), torch.zeros_like(self.count))
+        valid = torch.arange(k, device=q.device)[None, :] < k_eff[:, None]            # [B, k]
+        valid = valid[:, None, :].expand(-1, q.shape[1], -1)
+        dist = dist.masked_fill(~valid, math.inf)
+        return dist, idx, valid, k_eff
+
+    def _weights(self, dist: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+        """Row weights [..., k] from distances [..., k] (0 on invalid slots)."""
+        if self.weighting == "uniform":
+            return valid.to(self.dtype)
+        d = torch.where(valid, dist, torch.zeros_like(dist))
+        h = d.max(dim=-1, keepdim=True).values + self.bandwidth_offset
+        return torch.exp(-0.5 * (d / h) ** 2) * valid
+
+    def _fit(self, xk: torch.Tensor, yk: torch.Tensor, w: torch.Tensor):
+        """Weighted ridge fit. xk [..., k, n], yk [..., k, ℓ], w [..., k] → (β [..., n+1, ℓ], A_w)."""
+        ones = torch.ones_like(xk[..., :1])
+        a = torch.cat([xk, ones], dim=-1) * w[..., None]                      # [..., k, n+1]
+        b = yk * w[..., None]                                                 # [..., k, ℓ]
+        p = self.in_dim + 1
+        eye = torch.eye(p, dtype=self.dtype, device=xk.device) * math.sqrt(self.ridge)
+        a_aug = torch.cat([a, eye.expand(*a.shape[:-2], p, p)], dim=-2)
+        b_aug = torch.cat([b, b.new_zeros(*b.shape[:-2], p, b.shape[-1])], dim=-2)
+        beta = torch.linalg.lstsq(a_aug, b_aug, driver="gels").solution      # [..., n+1, ℓ]
+        return beta, a, b
+
+    def _query(self, q: torch.Tensor, *, diagnostics: bool) -> LLRQuery:
+        n = self.in_dim
+        with torch.no_grad():
+            qd = q.detach()
+            dist, idx, valid, k_eff = self._search(qd)
+            xk = _gather_rows(self.inputs, idx)                               # [B, M, k, n]
+            yk = _gather_rows(self.outputs, idx)                              # [B, M, k, ℓ]
+            w = self._weights(dist, valid)
+            beta, a, b = self._fit(xk, yk, w)
+            slopes = beta[..., :n, :].transpose(-1, -2)                       # [B, M, ℓ, n]
+            bias = beta[..., n, :]
+        # Only this product sees the live query: ∂value/∂q = slopes exactly (SPEC.md §5.3).
+        value = (q.unsqueeze(-2) @ beta[..., :n, :]).squeeze(-2) + bias
+        variance = mean_distance = None
+        if diagnostics:
+            with torch.no_grad():
+                variance, mean_distance = self._diagnostics(a, b, w, beta, dist, valid, k_eff)
+        return LLRQuery(value, slopes, bias, idx, valid, dist, k_eff, variance, mean_distance,
+                        beta)
+
+    def _diagnostics(self, a, b, w, beta, dist, valid, k_eff):
+        """Residual variance [B, M, ℓ] and mean neighbour distance [B, M] (SPEC.md §5.4)."""
+        resid = a @ beta - b                                                  # [B, M, k, ℓ]
+        rss = (resid**2).sum(-2)
+        w2 = w**2
+        n_eff = w2.sum(-1)
+        p = self.in_dim + 1
+        gram = a.transpose(-1, -2) @ a + self.ridge * torch.eye(p, dtype=self.dtype, device=a.device)
+        # p_eff = Σ_i w_i²·a_{w,i}ᵀ M⁻¹ a_{w,i}: the weighted hat-matrix trace.
+        minv_at = torch.linalg.solve(gram, a.transpose(-1, -2))               # [B, M, p, k]
+        quad = (a * minv_at.transpose(-1, -2)).sum(-1)                        # [B, M, k]
+        p_eff = (w2 * quad).sum(-1)
+        denom = (n_eff - p_eff).unsqueeze(-1)
+        var = rss / denom
+        answers = (k_eff > 0)[:, None, None]
+        ok = answers & (denom > 0) & torch.isfinite(var)
+        var = torch.where(ok, var, torch.full_like(var, math.inf))
+        kf = k_eff.clamp(min=1).to(self.dtype)[:, None]
+        mean_d = torch.where(valid, dist, torch.zeros_like(dist)).sum(-1) / kf
+        mean_d = torch.where(answers[..., 0], mean_d, torch.full_like(mean_d, math.inf))
+        return var, mean_d
+
+    def _smooth(self, x, xk, idx, valid, dkk, neighbours: LLRQuery) -> None:
+        """Neighbour smoothing on insertion (SPEC.md §5.5 step 2), in place on ``outputs``.
+
+        x [B, n], xk [B, k, n], idx/valid [B, k], dkk [B, k, k] pairwise distances in K.
+        """
+        n = self.in_dim
+        ones = torch.ones_like(xk[..., :1])
+        xk1 = torch.cat([xk, ones], dim=-1)                                   # [B, k, n+1]
+        if self.smoothing == "simultaneous":
+            if self.weighting == "uniform":
+                # All k refits are one fit on K with unit weights, which is exactly the fit of
+                # the query at x that found K: reuse its β (masked-out learners write nothing).
+                new = xk1 @ neighbours.beta                                   # [B, k, ℓ]
+            else:
+                # One fit per j ∈ K with weights centred on x_j (bandwidth from K's distances).
+                vv = valid[:, None, :].expand(-1, self.k, -1)
+                w = self._weights(dkk, vv)                                    # [B, k(j), k(i)]
+                kk = self.k
+                yk = _gather_rows(self.outputs, idx)
+                beta, _, _ = self._fit(
+                    xk[:, None].expand(-1, kk, -1, -1), yk[:, None].expand(-1, kk, -1, -1), w
+                )                                                             # [B, k, n+1, ℓ]
+                new = (xk1.unsqueeze(-2) @ beta).squeeze(-2)
+            _scatter_rows(self.outputs, idx, valid, new)
+            return
+        # Sequential (reference order): ascending row index, refit with the current outputs.
+        big = torch.iinfo(idx.dtype).max
+        order = torch.where(valid, idx, torch.full_like(idx, big)).argsort(dim=-1)
+        idx_s = idx.gather(1, order)
+        valid_s = valid.gather(1, order)
+        xk1_s = xk1.gather(1, order[..., None].expand(-1, -1, n + 1))
+        dkk_s = dkk.gather(1, order[..., None].expand(-1, -1, self.k))       # rows j sorted
+        for j in range(self.k):
+            yk = _gather_rows(self.outputs, idx)
+            w = self._weights(dkk_s[:, j, :], valid)                          # [B, k]
+            beta, _, _ = self._fit(xk, yk, w)                                 # [B, n+1, ℓ]
+            new = (xk1_s[:, j : j + 1, :] @ beta)                             # [B, 1, ℓ]
+            _scatter_rows(self.outputs, idx_s[:, j : j + 1], valid_s[:, j : j + 1], new)
+
+
+def _gather_rows(buf: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """buf [B, N, d], idx [B, ...] → [B, ..., d]."""
+    B, _, d = buf.shape
+    flat = idx.reshape(B, -1)
+    out = buf.gather(1, flat.unsqueeze(-1).expand(-1, -1, d))
+    return out.reshape(*idx.shape, d)
+
+
+def _scatter_rows(
+    buf: torch.Tensor, idx: torch.Tensor, valid: torch.Tensor, values: torch.Tensor
+) -> None:
+    """Write ``values`` [B, m, d] into rows ``idx`` [B, m] of ``buf`` [B, N, d] where ``valid``.
+
+    No host sync and a deterministic result: invalid entries are redirected to the first valid
+    entry of their learner (writing that entry's value again), or, for a learner without valid
+    entries, rewrite the row's current content.
+    """
+    B, _, d = buf.shape
+    idx = idx.clamp(min=0)
+    has = valid.any(dim=1, keepdim=True)                                      # [B, 1]
+    first = valid.to(torch.int8).argmax(dim=1, keepdim=True)                  # [B, 1]
+    idx_f = torch.where(valid, idx, idx.gather(1, first))
+    val_first = values.gather(1, first[..., None].expand(-1, -1, d))
+    vals = torch.where(valid[..., None], values, val_first)
+    cur = buf.gather(1, idx_f[..., None].expand(-1, -1, d))
+    vals = torch.where(has[..., None], vals, cur)
+    buf.scatter_(1, idx_f[..., None].expand(-1, -1, d), vals)
+
+
+def _squeeze_query(res: LLRQuery) -> LLRQuery:
+    """Drop the M = 1 axis of an internal [B, 1, ...] result."""
+
+    def sq(t):
+        return None if t is None else t.squeeze(1)
+
+    return LLRQuery(
+        sq(res.value), sq(res.slopes), sq(res.bias), sq(res.indices), sq(res.valid),
+        sq(res.distances), res.k_eff, sq(res.variance), sq(res.mean_distance), sq(res.beta),
+    )
