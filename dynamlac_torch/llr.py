@@ -63,6 +63,18 @@ class LLRQuery:
     mean_distance: torch.Tensor | None
     beta: torch.Tensor
 
+    def select(self, m: int) -> LLRQuery:
+        """Query ``m`` of a [B, M, n] answer, as the answer of a [B, n] query."""
+
+        def pick(t):
+            return None if t is None else t[:, m]
+
+        return LLRQuery(
+            pick(self.value), pick(self.slopes), pick(self.bias), pick(self.indices),
+            pick(self.valid), pick(self.distances), self.k_eff, pick(self.variance),
+            pick(self.mean_distance), pick(self.beta),
+        )
+
 
 class LLR(nn.Module):
     """A batch of B LLR memories with fixed capacity N (SPEC.md §5).
@@ -438,11 +450,4 @@ def _scatter_rows(
 
 def _squeeze_query(res: LLRQuery) -> LLRQuery:
     """Drop the M = 1 axis of an internal [B, 1, ...] result."""
-
-    def sq(t):
-        return None if t is None else t.squeeze(1)
-
-    return LLRQuery(
-        sq(res.value), sq(res.slopes), sq(res.bias), sq(res.indices), sq(res.valid),
-        sq(res.distances), res.k_eff, sq(res.variance), sq(res.mean_distance), sq(res.beta),
-    )
+    return res.select(0)

@@ -1,0 +1,253 @@
+"""ActorCriticLearner: actor, critic and (optionally) process model for B learners (SPEC.md §8).
+
+One class serves the four algorithms: ``rule`` picks the actor rule (``"sac"`` or ``"mlac"``);
+``use_model`` (implied by MLAC, required by Dyna) keeps a process model that every real
+transition is written to. Planning is not in here: :class:`~dynamlac_torch.planning.DynaPlanner`
+drives the same rules on simulated steps.
+
+TorchRL faces: :meth:`policy_module` (a ``TensorDictModule`` that the Collector runs,
+``observation`` → ``action``, ``action_mean``, ``exploration_noise``) and
+:meth:`greedy_module` (noise-free π(s) for evaluation).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from tensordict.nn import TensorDictModule
+from torch import nn
+
+from ._validation import check_choice, check_int, check_positive, check_tensor
+from .approximators import Actor, Critic, ProcessModel
+from .noise import ACT_STREAM, NoiseStream
+from .params import RULES, LearnerParams
+from .rules import (
+    critic_td_update,
+    critic_values,
+    mlac_actor_update,
+    mlac_gradient,
+    sac_actor_update,
+)
+
+__all__ = ["ActorCriticLearner"]
+
+
+class ActorCriticLearner(nn.Module):
+    """B independent LLR actor-critic learners.
+
+    Args:
+        num_learners: B ≥ 1.
+        rule: ``"sac"`` (standard actor-critic) or ``"mlac"`` (model-learning actor-critic).
+        params: learner parameters (default: Table I SAC column; use a preset's ``learner``).
+        seeds: B integer seeds ≥ 0, one per learner (required).
+        u_max: action bound, V (take it from the env's action spec).
+        use_model: keep and train a process model (default: only for MLAC; Dyna needs True).
+        state_dim: observation dimension n (2 for the pendulum).
+        angle_index: which state component is a periodic angle (None: none).
+        dtype, device: of every memory.
+    """
+
+    def __init__(
+        self,
+        num_learners: int,
+        rule: str = "sac",
+        params: LearnerParams | None = None,
+        seeds: Sequence[int] | None = None,
+        *,
+        u_max: float = 3.0,
+        use_model: bool | None = None,
+        state_dim: int = 2,
+        angle_index: int | None = 0,
+        dtype: torch.dtype = torch.float64,
+        device: torch.device | str | None = None,
+    ) -> None:
+        super().__init__()
+        self.num_learners = check_int("num_learners", num_learners, 1)
+        self.rule = check_choice("rule", rule, RULES)
+        self.params = params if params is not None else LearnerParams()
+        if not isinstance(self.params, LearnerParams):
+            raise TypeError(f"params must be a LearnerParams, got {type(self.params).__name__}")
+        if seeds is None:
+            raise ValueError("seeds is required: one integer seed per learner")
+        seeds = [int(s) for s in seeds]
+        if len(seeds) != num_learners:
+            raise ValueError(f"seeds must have num_learners={num_learners} entries, got {len(seeds)}")
+        self.seeds = seeds
+        self.u_max = check_positive("u_max", u_max)
+        if len(self.params.state_scale) != state_dim:
+            raise ValueError(
+                f"params.state_scale must have state_dim={state_dim} entries, "
+                f"got {len(self.params.state_scale)}"
+            )
+        self.use_model = (rule == "mlac") if use_model is None else bool(use_model)
+        if rule == "mlac" and not self.use_model:
+            raise ValueError("use_model=False is not allowed with rule='mlac' (it needs a model)")
+        self.dtype = dtype
+        p = self.params
+        B = num_learners
+        self.actor = Actor(B, u_max, p, state_dim=state_dim, dtype=dtype, device=device)
+        self.critic = Critic(B, p, state_dim=state_dim, dtype=dtype, device=device)
+        self.model = (
+            ProcessModel(B, p, state_dim=state_dim, angle_index=angle_index, dtype=dtype,
+                         device=device)
+            if self.use_model else None
+        )
+        self.register_buffer(
+            "state_scale", torch.tensor(p.state_scale, dtype=dtype, device=device),
+            persistent=False,
+        )
+        self.act_noise = NoiseStream(seeds, ACT_STREAM, dtype=dtype, device=device)
+        # Episode bookkeeping: control step within the episode and the episode's first state.
+        self.register_buffer("episode_step", torch.zeros(B, dtype=torch.int64, device=device))
+        self.register_buffer(
+            "episode_start_state", torch.zeros(B, state_dim, dtype=dtype, device=device)
+        )
+        #: [B] learners whose last real transition opened an episode (the planner restarts them).
+        self.started_episode = torch.zeros(B, dtype=torch.bool, device=device)
+        #: [B] learners whose last real transition closed an episode with the reference rule.
+        self.skip_planning = torch.zeros(B, dtype=torch.bool, device=device)
+
+    # -- acting ---------------------------------------------------------------------------------
+    def normalize(self, s: torch.Tensor) -> torch.Tensor:
+        """s_n = s / state_scale (SPEC.md §4)."""
+        return s / self.state_scale
+
+    def denormalize(self, s_n: torch.Tensor) -> torch.Tensor:
+        return s_n * self.state_scale
+
+    def _check_obs(self, name: str, obs: torch.Tensor) -> None:
+        check_tensor(name, obs, shape=(self.num_learners, self.state_scale.numel()),
+                     dtype=self.dtype)
+
+    @torch.no_grad()
+    def greedy(self, obs: torch.Tensor) -> torch.Tensor:
+        """π(s) [B, 1] V: the clamped actor mean, no noise (evaluation)."""
+        self._check_obs("observation", obs)
+        return self.actor(self.normalize(obs))
+
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Exploring action for every learner (SPEC.md §6.4).
+
+        Args:
+            obs: [B, n] observation in physical units.
+
+        Returns:
+            action [B, 1] = clamp(π(s) + ε, ±u_max), action_mean π(s) [B, 1], ε [B, 1] unclipped.
+        """
+        mean = self.greedy(obs)
+        eps = self.params.sigma * self.act_noise.next()[:, None]
+        return (mean + eps).clamp(-self.u_max, self.u_max), mean, eps
+
+    def policy_module(self) -> TensorDictModule:
+        """The exploring policy as a TensorDictModule for torchrl's Collector."""
+        return TensorDictModule(
+            _Method(self, "act"), in_keys=["observation"],
+            out_keys=["action", "action_mean", "exploration_noise"],
+        )
+
+    def greedy_module(self) -> TensorDictModule:
+        """The greedy policy π(s) as a TensorDictModule (``observation`` → ``action``)."""
+        return TensorDictModule(_Method(self, "greedy"), in_keys=["observation"],
+                                out_keys=["action"])
+
+    # -- learning -------------------------------------------------------------------------------
+    @torch.no_grad()
+    def update(
+        self,
+        obs: torch.Tensor,
+        action: torch.Tensor,
+        noise: torch.Tensor,
+        reward: torch.Tensor,
+        next_obs: torch.Tensor,
+        done: torch.Tensor,
+    ) -> dict[str, torch.Tensor]:
+        """The real per-step update of SPEC.md §8 for every learner.
+
+        Args:
+            obs: [B, n] s_t, physical units.
+            action: [B, 1] executed a_t, V.
+            noise: [B, 1] unclipped ε_t drawn for a_t.
+            reward: [B, 1] r_{t+1}.
+            next_obs: [B, n] s_{t+1}.
+            done: [B] or [B, 1] bool, the episode ends with this transition (truncation:
+                the critic still bootstraps on V(s_{t+1})).
+
+        Returns:
+            metrics: ``td_error`` [B, 1] and ``actor_step`` [B, 1].
+        """
+        self._check_obs("observation", obs)
+        self._check_obs("next_observation", next_obs)
+        B = self.num_learners
+        check_tensor("action", action, shape=(B, 1), dtype=self.dtype)
+        check_tensor("exploration_noise", noise, shape=(B, 1), dtype=self.dtype)
+        check_tensor("reward", reward, shape=(B, 1), dtype=self.dtype)
+        done = done.reshape(B).to(torch.bool)
+        p = self.params
+        s, s2 = self.normalize(obs), self.normalize(next_obs)
+        self.started_episode = self.episode_step == 0
+        self.episode_start_state = torch.where(
+            self.started_episode[:, None], s, self.episode_start_state
+        )
+        ref_end = done & p.reference_episode_end
+        if p.reference_episode_end:
+            # Reference (SPEC.md §10): the last update used s' = s and no planning followed.
+            s2 = torch.where(ref_end[:, None], s, s2)
+        self.skip_planning = ref_end
+        _, actor_q = self.actor.query(s)
+        if self.rule == "sac":
+            crit_q, v_next = critic_values(self.critic, s, s2)
+            delta = critic_td_update(self.critic, s, reward, v_next, alpha=p.critic_lr,
+                                     gamma=p.gamma, lambda_=p.lambda_, query=crit_q)
+            step = sac_actor_update(self.actor, s, action, noise, delta, p.actor_lr,
+                                    query=actor_q)
+            if self.model is not None:
+                # Dyna-SAC: the reference wrote nothing for its fake last transition.
+                self.model.write(s, action, s2, mask=~ref_end)
+        else:
+            # Model queried before this transition is written, the critic at ŝ' before this
+            # step's critic update; one kNN call answers the critic at ŝ', s and s'.
+            grad = mlac_gradient(self.model, self.critic, s, action,
+                                 extra_critic_queries=torch.stack([s, s2], dim=1))
+            step = mlac_actor_update(
+                self.actor, self.model, self.critic, s, action, p.actor_lr,
+                variant=p.mlac_variant, gamma=p.gamma, saturation=p.grondman_saturation,
+                gradient=grad, query=actor_q,
+            )
+            self.model.write(s, action, s2)
+            crit_q = grad.critic_query.select(1)
+            v_next = grad.critic_query.value[:, 2]
+            delta = critic_td_update(self.critic, s, reward, v_next, alpha=p.critic_lr,
+                                     gamma=p.gamma, lambda_=p.lambda_, query=crit_q)
+        # Episode end: the next transition opens a new episode with fresh traces.
+        self.critic.reset_traces(done)
+        self.episode_step = torch.where(done, torch.zeros_like(self.episode_step),
+                                        self.episode_step + 1)
+        return {"td_error": delta, "actor_step": step}
+
+    # -- checkpointing of the non-tensor state ---------------------------------------------------
+    def get_extra_state(self) -> dict:
+        return {
+            "act_noise": self.act_noise.state_dict(),
+            "started_episode": self.started_episode.clone(),
+            "skip_planning": self.skip_planning.clone(),
+        }
+
+    def set_extra_state(self, state: dict) -> None:
+        self.act_noise.load_state_dict(state["act_noise"])
+        self.started_episode = state["started_episode"].clone()
+        self.skip_planning = state["skip_planning"].clone()
+
+
+class _Method(nn.Module):
+    """Expose one method of the learner as ``forward`` without registering it as a submodule
+    (so a TensorDictModule around it neither copies nor re-parents the memories)."""
+
+    def __init__(self, learner: ActorCriticLearner, name: str) -> None:
+        super().__init__()
+        self.__dict__["_learner"] = learner
+        self._name = name
+
+    def forward(self, obs: torch.Tensor):
+        return getattr(self._learner, self._name)(obs)

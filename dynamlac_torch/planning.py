@@ -1,0 +1,174 @@
+"""Dyna planning: persistent simulated rollouts on the learned model (SPEC.md §9).
+
+After every real control step the planner runs P iterations for all B learners at once. Each
+iteration explores from the current simulated state s̄ (ā = clamp(π(s̄) + ε̄)), asks the process
+model for ŝ', and — where the model's answer is trusted — applies the learner's own rules
+(simulated critic update, SAC or MLAC actor update) before moving on to s̄ ← ŝ'. The rollout
+persists across control steps and restarts (s̄ ← the episode's start state, m ← 0) only at a real
+episode start, on an untrusted prediction, and after ``rollout_max_steps`` simulated steps.
+Skipped (untrusted) iterations count toward P. Plain tensors only: no TensorDict per iteration.
+
+Symbols: s̄ [B, n] simulated state (normalised), m [B] rollout step, ε̄ [B, 1] noise (V),
+r̄ [B, 1] planning reward, δ̄ [B, 1] simulated TD error.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import torch
+
+from .learner import ActorCriticLearner
+from .noise import PLAN_STREAM, NoiseStream
+from .params import PlannerParams
+from .rules import (
+    critic_td_update,
+    critic_values,
+    mlac_actor_update,
+    mlac_gradient,
+    sac_actor_update,
+)
+
+__all__ = ["DynaPlanner", "RewardFn"]
+
+#: r(s, u): physical state [B, n] and action [B, 1] (V) → reward [B, 1].
+RewardFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+
+
+class DynaPlanner:
+    """The Dyna planner core for B learners.
+
+    Args:
+        learner: the learners (must have a process model).
+        params: planning parameters.
+        reward_fn: the task's reward r(s, u) on physical states (for the pendulum
+            :func:`~dynamlac_torch.envs.swingup_reward`).
+        observation_low, observation_high: declared observation ranges (physical units), from
+            which the trust test's variance limits are derived (SPEC.md §9.3).
+    """
+
+    def __init__(
+        self,
+        learner: ActorCriticLearner,
+        params: PlannerParams,
+        reward_fn: RewardFn,
+        observation_low: Sequence[float],
+        observation_high: Sequence[float],
+    ) -> None:
+        if learner.model is None:
+            raise ValueError("Dyna planning needs a learner with a process model (use_model=True)")
+        if not isinstance(params, PlannerParams):
+            raise TypeError(f"params must be a PlannerParams, got {type(params).__name__}")
+        n = learner.state_scale.numel()
+        if len(observation_low) != n or len(observation_high) != n:
+            raise ValueError(f"observation_low/high must have {n} entries each")
+        self.learner = learner
+        self.params = params
+        self.reward_fn = reward_fn
+        lp = learner.params
+        self.actor_lr = lp.actor_lr if params.sim_actor_lr is None else params.sim_actor_lr
+        self.critic_lr = lp.critic_lr if params.sim_critic_lr is None else params.sim_critic_lr
+        self.gamma = lp.gamma if params.sim_gamma is None else params.sim_gamma
+        self.sigma = lp.sigma if params.sim_sigma is None else params.sim_sigma
+        dev, dt = learner.state_scale.device, learner.dtype
+        low = torch.tensor(observation_low, dtype=dt, device=dev)
+        high = torch.tensor(observation_high, dtype=dt, device=dev)
+        if not bool((high > low).all()):
+            raise ValueError("observation_high must exceed observation_low in every dimension")
+        #: trust limits on the model's residual variance, normalised units [n]
+        self.var_limit = (high - low) / learner.state_scale * params.trust_var_fraction
+        B = learner.num_learners
+        self.noise = NoiseStream(learner.seeds, PLAN_STREAM, dtype=dt, device=dev)
+        self.state = learner.episode_start_state.clone()
+        self.steps = torch.zeros(B, dtype=torch.int64, device=dev)
+        self.updates = 0
+        self.skipped = torch.zeros(B, dtype=torch.int64, device=dev)
+        self.restarts = torch.zeros(B, dtype=torch.int64, device=dev)
+
+    def restart(self, mask: torch.Tensor) -> None:
+        """s̄ ← the current real episode's start state, m ← 0, for learners in ``mask`` [B]."""
+        self.state = torch.where(mask[:, None], self.learner.episode_start_state, self.state)
+        self.steps = torch.where(mask, torch.zeros_like(self.steps), self.steps)
+
+    def trusted(self, variance: torch.Tensor, mean_distance: torch.Tensor,
+                k_eff: torch.Tensor) -> torch.Tensor:
+        """Trust test (SPEC.md §9.3): variance_d ≤ range_d for all d, mean_distance/k_eff ≤ limit."""
+        ok_var = (variance <= self.var_limit).all(dim=-1)
+        per_k = mean_distance / k_eff.clamp(min=1).to(mean_distance.dtype)
+        return ok_var & (per_k <= self.params.trust_mean_distance_limit) & (k_eff > 0)
+
+    @torch.no_grad()
+    def plan(self, iterations: int) -> None:
+        """Run ``iterations`` planning iterations after a real control step."""
+        learner = self.learner
+        active = ~learner.skip_planning
+        # (a) A real episode started with the last transition: rollouts restart from its start.
+        self.restart(learner.started_episode)
+        self.restarts += learner.started_episode
+        for _ in range(iterations):
+            self.step(active)
+
+    @torch.no_grad()
+    def step(self, active: torch.Tensor | None = None) -> torch.Tensor:
+        """One planning iteration for all learners; returns the trusted mask [B]."""
+        learner, p = self.learner, self.params
+        lp = learner.params
+        B = learner.num_learners
+        if active is None:
+            active = torch.ones(B, dtype=torch.bool, device=self.state.device)
+        s = self.state
+        eps = self.sigma * self.noise.next()[:, None]     # drawn even if the iteration is skipped
+        mean, actor_q = learner.actor.query(s)
+        a = (mean + eps).clamp(-learner.u_max, learner.u_max)
+        if learner.rule == "sac":
+            pred = learner.model.query(s, a, diagnostics=True)
+        else:
+            grad = mlac_gradient(learner.model, learner.critic, s, a,
+                                 extra_critic_queries=s[:, None], diagnostics=True)
+            pred = grad.prediction
+        s_next = pred.next_state
+        ok = self.trusted(pred.variance, pred.mean_distance, pred.k_eff) & active
+        reward_state = s_next if p.planning_reward_on_next_state else s
+        r = self.reward_fn(learner.denormalize(reward_state), a)
+        if learner.rule == "sac":
+            crit_q, v_next = critic_values(learner.critic, s, s_next)
+            delta = critic_td_update(learner.critic, s, r, v_next, alpha=self.critic_lr,
+                                     gamma=self.gamma, query=crit_q, mask=ok)
+            sac_actor_update(learner.actor, s, a, eps, delta, self.actor_lr, query=actor_q,
+                             mask=ok)
+        else:
+            mlac_actor_update(
+                learner.actor, learner.model, learner.critic, s, a, self.actor_lr,
+                variant=lp.mlac_variant, gamma=self.gamma, saturation=lp.grondman_saturation,
+                gradient=grad, query=actor_q, mask=ok,
+            )
+            # The actor update does not touch the critic: V(ŝ') and V(s̄) from the gradient's
+            # kNN call are still current (SPEC.md §9.5 step 6).
+            critic_td_update(learner.critic, s, r, grad.critic_query.value[:, 0],
+                             alpha=self.critic_lr, gamma=self.gamma,
+                             query=grad.critic_query.select(1), mask=ok)
+        # Advance trusted rollouts; restart untrusted ones and those that reached the cap.
+        self.state = torch.where(ok[:, None], s_next, s)
+        self.steps = torch.where(ok, self.steps + 1, self.steps)
+        untrusted = active & ~ok
+        capped = self.steps >= p.rollout_max_steps
+        self.restart(untrusted | capped)
+        self.updates += 1
+        self.skipped += untrusted
+        self.restarts += untrusted | capped
+        return ok
+
+    def state_dict(self) -> dict:
+        return {
+            "state": self.state.clone(), "steps": self.steps.clone(), "updates": self.updates,
+            "skipped": self.skipped.clone(), "restarts": self.restarts.clone(),
+            "noise": self.noise.state_dict(),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.state = state["state"].clone()
+        self.steps = state["steps"].clone()
+        self.updates = int(state["updates"])
+        self.skipped = state["skipped"].clone()
+        self.restarts = state["restarts"].clone()
+        self.noise.load_state_dict(state["noise"])

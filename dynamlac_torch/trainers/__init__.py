@@ -1,0 +1,24 @@
+"""torchrl Trainer integration: the trainer factory, the Dyna planning hook, greedy evaluation."""
+
+from .dyna import DynaPlanningHook
+from .evaluation import GreedyEvaluationHook, greedy_returns
+from .trainer import (
+    SETTINGS,
+    LearnerStepper,
+    LearnerUpdate,
+    LLRActorCriticTrainer,
+    env_reward_fn,
+    make_trainer,
+)
+
+__all__ = [
+    "SETTINGS",
+    "DynaPlanningHook",
+    "GreedyEvaluationHook",
+    "LLRActorCriticTrainer",
+    "LearnerStepper",
+    "LearnerUpdate",
+    "env_reward_fn",
+    "greedy_returns",
+    "make_trainer",
+]

@@ -1,0 +1,216 @@
+"""A torchrl ``Trainer`` that trains B LLR actor-critic learners (SPEC.md §2, §8, §13).
+
+There is no gradient optimiser: the Trainer's optimisation step is an
+:class:`~torchrl.trainers.OptimizationStepper` that calls the learner's real update on the
+collected transition. The Collector runs the learner's exploring policy on
+``PendulumSwingUpEnv(num_envs=B)`` with ``frames_per_batch = B`` (one transition per learner per
+batch), Dyna planning runs at ``post_steps`` and the greedy evaluation at ``post_steps_log``, so
+the next real action is always chosen after that step's planning.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torch import nn
+from torchrl.collectors import Collector
+from torchrl.envs import EnvBase
+from torchrl.trainers import OptimizationStepper, Trainer
+
+from .._validation import check_choice, check_int
+from ..envs import PendulumSwingUpEnv
+from ..learner import ActorCriticLearner
+from ..params import AlgorithmPreset, get_preset
+from .evaluation import GreedyEvaluationHook
+
+__all__ = ["LearnerStepper", "LearnerUpdate", "LLRActorCriticTrainer", "make_trainer", "SETTINGS"]
+
+#: The paper's two settings: action bound (V) and rise-time threshold on the greedy return.
+SETTINGS = {"hard": {"u_max": 1.5, "threshold": -1700.0},
+            "normal": {"u_max": 3.0, "threshold": -1000.0}}
+
+
+class LearnerUpdate(nn.Module):
+    """The Trainer's ``loss_module``: applies the learners' real update to a collected batch.
+
+    Input: a batch [B, T] of transitions (T = 1 with the default collector); each time step is
+    applied in order. Output: a TensorDict of scalar metrics (mean |δ|, mean |Δ|).
+    The sub-modules are named as torchrl's conventions expect (``actor_network``,
+    ``value_network``, ``model_network``) so that checkpoints and weight maps find them.
+    """
+
+    def __init__(self, learner: ActorCriticLearner) -> None:
+        super().__init__()
+        self.learner = learner
+
+    @property
+    def actor_network(self) -> nn.Module:
+        return self.learner.actor
+
+    @property
+    def value_network(self) -> nn.Module:
+        return self.learner.critic
+
+    @property
+    def model_network(self) -> nn.Module | None:
+        return self.learner.model
+
+    def forward(self, batch: TensorDictBase) -> TensorDictBase:
+        if batch.batch_dims == 1:
+            batch = batch.unsqueeze(1)
+        td_err = act = None
+        for t in range(batch.shape[1]):
+            step = batch[:, t]
+            out = self.learner.update(
+                step["observation"], step["action"], step["exploration_noise"],
+                step["next", "reward"], step["next", "observation"], step["next", "done"],
+            )
+            td_err, act = out["td_error"], out["actor_step"]
+        return TensorDict(
+            {"td_error_abs": td_err.abs().mean(), "actor_step_abs": act.abs().mean()}, []
+        )
+
+
+class LearnerStepper(OptimizationStepper):
+    """Optimisation step without an optimiser: the learner's in-place update rule."""
+
+    def step(self, trainer: Trainer, sub_batch: TensorDictBase) -> TensorDictBase:
+        with torch.no_grad():
+            return trainer.loss_module(sub_batch).detach()
+
+
+class LLRActorCriticTrainer(Trainer):
+    """torchrl ``Trainer`` for B learners of one algorithm (SAC, MLAC, Dyna-SAC or Dyna-MLAC).
+
+    Args:
+        learner: the B learners.
+        env: the training env with batch [B] (one pendulum per learner).
+        episodes: learning episodes E (each ``max_steps`` control steps).
+        eval_env: a separate env for the greedy evaluation (default: a copy of ``env``'s kind).
+        max_steps: steps per episode (default: ``env.max_steps``).
+        planner_hook: a :class:`~dynamlac_torch.trainers.DynaPlanningHook` (Dyna) or None.
+        logger: a torchrl logger (e.g. ``CSVLogger``) or None.
+        progress_bar: tqdm progress over frames.
+        log_interval: frames between logged values.
+        **trainer_kwargs: passed on to :class:`torchrl.trainers.Trainer` (e.g. checkpointing).
+    """
+
+    def __init__(
+        self,
+        learner: ActorCriticLearner,
+        env: EnvBase,
+        episodes: int,
+        *,
+        eval_env: EnvBase | None = None,
+        max_steps: int | None = None,
+        planner_hook=None,
+        logger=None,
+        progress_bar: bool = False,
+        log_interval: int = 1,
+        **trainer_kwargs,
+    ) -> None:
+        check_int("episodes", episodes, 1)
+        B = learner.num_learners
+        if tuple(env.batch_size) != (B,):
+            raise ValueError(f"env batch_size must be [num_learners]=[{B}], got {list(env.batch_size)}")
+        max_steps = getattr(env, "max_steps", None) if max_steps is None else max_steps
+        if max_steps is None:
+            raise ValueError("max_steps is required for an env without a max_steps attribute")
+        check_int("max_steps", max_steps, 1)
+        if eval_env is None:
+            if not isinstance(env, PendulumSwingUpEnv):
+                raise ValueError("eval_env is required for envs other than PendulumSwingUpEnv")
+            eval_env = PendulumSwingUpEnv(
+                B, env.u_max, dt=env.dt, substeps=env.substeps, max_steps=env.max_steps,
+                reward_weights=env.reward_weights, dtype=env.dtype, device=env.device,
+                **vars(env.constants),
+            )
+        total = B * max_steps * episodes
+        collector = Collector(
+            env, learner.policy_module(), frames_per_batch=B, total_frames=total,
+            auto_register_policy_transforms=False,
+        )
+        super().__init__(
+            collector=collector, total_frames=total, frame_skip=1, optim_steps_per_batch=1,
+            loss_module=LearnerUpdate(learner), optimizer=None,
+            optimization_stepper=LearnerStepper(), logger=logger, progress_bar=progress_bar,
+            log_interval=log_interval, **trainer_kwargs,
+        )
+        self.learner = learner
+        self.episodes = episodes
+        self.max_steps = max_steps
+        self.planner_hook = planner_hook
+        if planner_hook is not None:
+            planner_hook.register(self)
+        self.evaluator = GreedyEvaluationHook(learner, eval_env, max_steps)
+        self.evaluator.register(self)
+
+    @property
+    def learning_curves(self) -> torch.Tensor:
+        """Greedy return after each learning episode: [B, E]."""
+        return self.evaluator.curves
+
+
+def make_trainer(
+    algorithm: str | AlgorithmPreset = "sac",
+    num_learners: int = 1,
+    seeds: Sequence[int] | None = None,
+    *,
+    setting: str = "hard",
+    episodes: int = 100,
+    planning_steps: int | None = None,
+    env_kwargs: dict | None = None,
+    dtype: torch.dtype = torch.float64,
+    device: torch.device | str | None = None,
+    **trainer_kwargs,
+) -> LLRActorCriticTrainer:
+    """Build the torchrl Trainer for one of the four algorithms on the pendulum swing-up.
+
+    Args:
+        algorithm: ``sac`` (= ``standard_ac``), ``mlac``, ``dyna_sac``, ``dyna_mlac``, or a preset.
+        num_learners: B learners, trained as one batch.
+        seeds: B seeds (default 0..B−1).
+        setting: ``hard`` (±1.5 V) or ``normal`` (±3 V).
+        episodes: learning episodes.
+        planning_steps: P for the Dyna algorithms (default: the preset's, 64).
+        env_kwargs: extra :class:`PendulumSwingUpEnv` kwargs.
+        **trainer_kwargs: passed to :class:`LLRActorCriticTrainer`.
+    """
+    preset = get_preset(algorithm) if isinstance(algorithm, str) else algorithm
+    check_choice("setting", setting, tuple(SETTINGS))
+    check_int("num_learners", num_learners, 1)
+    if seeds is None:
+        seeds = list(range(num_learners))
+    if planning_steps is not None:
+        preset = preset.with_planning_steps(planning_steps)
+    u_max = SETTINGS[setting]["u_max"]
+    env = PendulumSwingUpEnv(num_learners, u_max, dtype=dtype, device=device,
+                             **(env_kwargs or {}))
+    learner = ActorCriticLearner(
+        num_learners, preset.rule, preset.learner, seeds, u_max=u_max,
+        use_model=preset.uses_model, dtype=dtype, device=device,
+    )
+    hook = None
+    if preset.planner is not None:
+        from ..planning import DynaPlanner
+        from .dyna import DynaPlanningHook
+
+        planner = DynaPlanner(learner, preset.planner, reward_fn=env_reward_fn(env),
+                              observation_low=env.observation_low,
+                              observation_high=env.observation_high)
+        hook = DynaPlanningHook(planner, preset.planner.planning_steps)
+    return LLRActorCriticTrainer(learner, env, episodes, planner_hook=hook, **trainer_kwargs)
+
+
+def env_reward_fn(env: PendulumSwingUpEnv):
+    """The pendulum's reward as a function r(s, u) of a physical state [B, 2] and action [B, 1]."""
+    from ..envs import swingup_reward
+
+    weights = env.reward_weights
+
+    def reward_fn(state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return swingup_reward(state, action, weights)
+
+    return reward_fn
