@@ -16,6 +16,7 @@ from collections.abc import Sequence
 
 import torch
 from tensordict.nn import TensorDictModule
+from torchrl.data import Bounded, Composite, Unbounded
 from torch import nn
 
 from ._validation import check_choice, check_int, check_positive, check_tensor
@@ -141,11 +142,22 @@ class ActorCriticLearner(nn.Module):
         return (mean + eps).clamp(-self.u_max, self.u_max), mean, eps
 
     def policy_module(self) -> TensorDictModule:
-        """The exploring policy as a TensorDictModule for torchrl's Collector."""
-        return TensorDictModule(
+        """The exploring policy as a TensorDictModule for torchrl's Collector.
+
+        It carries an output ``spec`` so that the Collector learns its keys from the spec
+        instead of calling it once at construction (which would consume a noise draw).
+        """
+        module = TensorDictModule(
             _Method(self, "act"), in_keys=["observation"],
             out_keys=["action", "action_mean", "exploration_noise"],
         )
+        B, dev = self.num_learners, self.state_scale.device
+        bounded = Bounded(-self.u_max, self.u_max, (B, 1), dtype=self.dtype, device=dev)
+        module.spec = Composite(
+            action=bounded, action_mean=bounded.clone(),
+            exploration_noise=Unbounded((B, 1), dtype=self.dtype, device=dev), shape=(B,),
+        )
+        return module
 
     def greedy_module(self) -> TensorDictModule:
         """The greedy policy π(s) as a TensorDictModule (``observation`` → ``action``)."""
