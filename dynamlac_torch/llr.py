@@ -141,6 +141,11 @@ class LLR(nn.Module):
         self.register_buffer("outputs", torch.zeros(B, N, out_dim, dtype=dtype, device=device))
         self.register_buffer("relevance", torch.zeros(B, N, dtype=dtype, device=device))
         self.register_buffer("count", torch.zeros(B, dtype=torch.int64, device=device))
+        # Host-side cache: once every memory is full (and so answers with k_eff = k), the
+        # neighbour search needs no masks. Counts never decrease except through reset() and
+        # load_state_dict(), which clear it.
+        self._ready = False
+        self._consts: dict = {}
 
     def extra_repr(self) -> str:
         return (
@@ -286,6 +291,7 @@ class LLR(nn.Module):
         """Empty the memories of the learners in ``mask`` [B] bool (default all)."""
         if mask is None:
             mask = torch.ones(self.batch_size, dtype=torch.bool, device=self.count.device)
+        self._ready = False
         keep = ~mask
         self.inputs.mul_(keep[:, None, None])
         self.outputs.mul_(keep[:, None, None])
@@ -303,10 +309,39 @@ class LLR(nn.Module):
         else:
             check_tensor("x", x, shape=(self.batch_size, None, self.in_dim), dtype=self.dtype)
 
+    def _load_from_state_dict(self, *args, **kwargs):
+        self._ready = False
+        return super()._load_from_state_dict(*args, **kwargs)
+
+    def _is_ready(self) -> bool:
+        """Every memory is full and answers: count = N > min_samples for all learners."""
+        if not self._ready:
+            self._ready = self.capacity > self.min_samples and bool(
+                (self.count >= self.capacity).all()
+            )
+        return self._ready
+
+    def _const(self, name: str, M: int, device) -> torch.Tensor:
+        """Cached constant tensors of the ready state (all-valid masks, k_eff = k)."""
+        key = (name, M, device)
+        t = self._consts.get(key)
+        if t is None:
+            if name == "valid":
+                t = torch.ones(1, 1, self.k, dtype=torch.bool, device=device).expand(
+                    self.batch_size, M, self.k)
+            else:
+                t = torch.full((self.batch_size,), self.k, dtype=torch.int64, device=device)
+            self._consts[key] = t
+        return t
+
     def _search(self, q: torch.Tensor):
         """kNN over the filled rows. q: [B, M, n] detached → (dist, idx, valid) each [B, M, k]."""
         B, N, k = self.batch_size, self.capacity, self.k
         d = torch.cdist(q, self.inputs, compute_mode="donot_use_mm_for_euclid_dist")  # [B, M, N]
+        if self._is_ready():
+            dist, idx = d.topk(k, dim=-1, largest=False, sorted=True)
+            return dist, idx, self._const("valid", q.shape[1], q.device), self._const(
+                "k_eff", 0, q.device)
         filled = torch.arange(N, device=q.device)[None, :] < self.count[:, None]      # [B, N]
         d = d.masked_fill(~filled[:, None, :], math.inf)
         dist, idx = d.topk(k, dim=-1, largest=False, sorted=True)
@@ -317,10 +352,10 @@ class LLR(nn.Module):
         dist = dist.masked_fill(~valid, math.inf)
         return dist, idx, valid, k_eff
 
-    def _weights(self, dist: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-        """Row weights [..., k] from distances [..., k] (0 on invalid slots)."""
+    def _weights(self, dist: torch.Tensor, valid: torch.Tensor) -> torch.Tensor | None:
+        """Row weights [..., k] from distances [..., k] (0 on invalid slots; None = all 1)."""
         if self.weighting == "uniform":
-            return valid.to(self.dtype)
+            return None if self._ready else valid.to(self.dtype)
         d = torch.where(valid, dist, torch.zeros_like(dist))
         h = d.max(dim=-1, keepdim=True).values + self.bandwidth_offset
         return torch.exp(-0.5 * (d / h) ** 2) * valid
@@ -328,8 +363,11 @@ class LLR(nn.Module):
     def _fit(self, xk: torch.Tensor, yk: torch.Tensor, w: torch.Tensor):
         """Weighted ridge fit. xk [..., k, n], yk [..., k, ℓ], w [..., k] → (β [..., n+1, ℓ], A_w)."""
         ones = torch.ones_like(xk[..., :1])
-        a = torch.cat([xk, ones], dim=-1) * w[..., None]                      # [..., k, n+1]
-        b = yk * w[..., None]                                                 # [..., k, ℓ]
+        a = torch.cat([xk, ones], dim=-1)                                     # [..., k, n+1]
+        b = yk                                                                # [..., k, ℓ]
+        if w is not None:  # None: unit weights on every slot
+            a = a * w[..., None]
+            b = b * w[..., None]
         p = self.in_dim + 1
         eye = torch.eye(p, dtype=self.dtype, device=xk.device) * math.sqrt(self.ridge)
         a_aug = torch.cat([a, eye.expand(*a.shape[:-2], p, p)], dim=-2)
@@ -361,7 +399,7 @@ class LLR(nn.Module):
         """Residual variance [B, M, ℓ] and mean neighbour distance [B, M] (SPEC.md §5.4)."""
         resid = a @ beta - b                                                  # [B, M, k, ℓ]
         rss = (resid**2).sum(-2)
-        w2 = w**2
+        w2 = valid.to(self.dtype) if w is None else w**2
         n_eff = w2.sum(-1)
         p = self.in_dim + 1
         gram = a.transpose(-1, -2) @ a + self.ridge * torch.eye(p, dtype=self.dtype, device=a.device)
@@ -438,6 +476,13 @@ def _scatter_rows(
     """
     B, _, d = buf.shape
     idx = idx.clamp(min=0)
+    if valid is None:
+        buf.scatter_(1, idx[..., None].expand(-1, -1, d), values)
+        return
+    if idx.shape[1] == 1:
+        ix = idx[..., None].expand(-1, -1, d)
+        buf.scatter_(1, ix, torch.where(valid[..., None], values, buf.gather(1, ix)))
+        return
     has = valid.any(dim=1, keepdim=True)                                      # [B, 1]
     first = valid.to(torch.int8).argmax(dim=1, keepdim=True)                  # [B, 1]
     idx_f = torch.where(valid, idx, idx.gather(1, first))

@@ -1,0 +1,51 @@
+"""Shared helpers for the benchmark scripts (timing, machine description, table output)."""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+
+import torch
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return (f"{cpu}, {os.cpu_count()} cores, torch {torch.__version__}, "
+            f"{torch.get_num_threads()} intra-op thread(s), Python {platform.python_version()}")
+
+
+def time_per_call(fn, *, min_time: float = 0.3, warmup: int = 3) -> float:
+    """Median-of-3 seconds per call of ``fn`` (each run repeats it for ≥ ``min_time``)."""
+    for _ in range(warmup):
+        fn()
+    runs = []
+    for _ in range(3):
+        n, t0 = 0, time.perf_counter()
+        while True:
+            fn()
+            n += 1
+            dt = time.perf_counter() - t0
+            if dt >= min_time:
+                break
+        runs.append(dt / n)
+    return sorted(runs)[1]
+
+
+def print_table(title: str, header: list[str], rows: list[list], out=None) -> str:
+    widths = [max(len(str(h)), *(len(str(r[i])) for r in rows)) for i, h in enumerate(header)]
+    lines = [f"## {title}", "", "| " + " | ".join(h.ljust(w) for h, w in zip(header, widths)) + " |",
+             "|" + "|".join("-" * (w + 2) for w in widths) + "|"]
+    for r in rows:
+        lines.append("| " + " | ".join(str(c).ljust(w) for c, w in zip(r, widths)) + " |")
+    text = "\n".join(lines) + "\n"
+    print(text, flush=True)
+    return text
