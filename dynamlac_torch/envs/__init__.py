@@ -1,5 +1,6 @@
 """TorchRL environments: the batched DC-motor pendulum and the learned-model env."""
 
+from .model_env import LearnedModelEnv
 from .pendulum import (
     PendulumConstants,
     PendulumSwingUpEnv,
@@ -10,6 +11,7 @@ from .pendulum import (
 )
 
 __all__ = [
+    "LearnedModelEnv",
     "PendulumConstants",
     "PendulumSwingUpEnv",
     "pendulum_derivative",

@@ -30,9 +30,13 @@ class DynaPlanningHook(TrainerHookBase):
     def __init__(self, planner: DynaPlanner, updates_per_step: int) -> None:
         self.planner = planner
         self.updates_per_step = check_int("updates_per_step", updates_per_step, 1)
+        #: False turns the hook into a no-op (then Dyna-SAC / Dyna-MLAC are SAC / MLAC).
+        self.enabled = True
         self.calls = 0
 
     def __call__(self) -> None:
+        if not self.enabled:
+            return
         self.planner.plan(self.updates_per_step)
         self.calls += 1
 
