@@ -61,6 +61,11 @@ class Actor(nn.Module):
         return self.query(s_n)[0]
 
     @torch.no_grad()
+    def query_grid(self, s_n: torch.Tensor) -> torch.Tensor:
+        """π at many states per learner: s_n [B, M, n] → [B, M] V."""
+        return self.llr.query(s_n).value[..., 0].clamp(-self.u_max, self.u_max)
+
+    @torch.no_grad()
     def insert_and_shift(
         self,
         s_n: torch.Tensor,

@@ -1,11 +1,114 @@
-"""The ``dynamlac`` command."""
+"""The ``dynamlac`` command: train, sweep, plot, report, show, demo.
+
+Examples::
+
+    dynamlac train --algo dyna-mlac --setting hard --updates 16 --seeds 8 --episodes 60 --out runs/a
+    dynamlac sweep fig2a --quick --seeds 4 --jobs 2 --out runs/fig2a
+    dynamlac plot runs/fig2a && dynamlac report runs/fig2a
+    dynamlac show runs/a
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 
 import torch
+
+ALGOS = ("sac", "mlac", "dyna-sac", "dyna-mlac", "standard-ac")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
+    return v
+
+
+def _nonnegative_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
+    return v
+
+
+def _train(args: argparse.Namespace) -> int:
+    from .experiments import RunConfig, run
+
+    dyna = args.algo.startswith("dyna")
+    if args.updates is not None and not dyna:
+        raise SystemExit(f"dynamlac train: --updates applies to dyna-sac/dyna-mlac, not {args.algo}")
+    config = RunConfig(args.algo, args.setting, args.episodes,
+                       tuple(range(args.seed0, args.seed0 + args.seeds)),
+                       args.updates if dyna else None)
+    bar = None
+    if not args.quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.episodes, desc=f"{config.algorithm} episodes", unit="ep")
+    last = [0]
+
+    def on_episode(e: int) -> None:
+        if bar is not None:
+            bar.update(e - last[0])
+        last[0] = e
+
+    summary = run(config, args.out, on_episode=on_episode)
+    if bar is not None:
+        bar.close()
+    st = summary["stats"]
+    print(json.dumps({"out": args.out, "episodes": summary["episodes_done"],
+                      "wall_time_s": round(summary["wall_time_s"], 1),
+                      "first_above": st["first_above"], "k_in_a_row": st["k_in_a_row"]},
+                     indent=2))
+    return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from .experiments import run_sweep
+
+    preset = "full" if args.full else "quick"
+    seeds = args.seeds if args.seeds is not None else (4 if preset == "quick" else 32)
+    res = run_sweep(args.figure, args.out, preset=preset, seeds=seeds, seed0=args.seed0,
+                    jobs=args.jobs, progress=not args.quiet)
+    print(f"{res['cells']}/{res['expected']} cells finished in {res['wall_time_s']:.0f} s; "
+          f"wrote {args.out}/rise_times.csv, {args.out}/report.md" +
+          "".join(f", {f}" for f in res["figures"]))
+    with open(f"{args.out}/report.md") as f:
+        print(f.read())
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from .experiments import aggregate
+
+    res = aggregate(args.dir)
+    print("\n".join(res["figures"]) or "no finished cells")
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from .experiments import aggregate
+
+    aggregate(args.dir)
+    with open(f"{args.dir}/report.md") as f:
+        print(f.read())
+    return 0
+
+
+def _show(args: argparse.Namespace) -> int:
+    from .experiments.show import show
+
+    for path in show(args.dir, learner_index=args.learner):
+        print(path)
+    return 0
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -23,11 +126,61 @@ def _demo(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="dynamlac", description="Dyna-MLAC actor-critic learners on the pendulum swing-up."
+        prog="dynamlac",
+        description="Dyna-MLAC: LLR actor-critic learners (SAC, MLAC, Dyna-SAC, Dyna-MLAC) on "
+                    "the DC-motor pendulum swing-up, many seeds as one batch.",
     )
     sub = parser.add_subparsers(dest="command", required=True)
+
+    tr = sub.add_parser("train", help="train B learners of one algorithm; resumable",
+                        description="Train one algorithm for S seeds as one batch. Writes "
+                                    "DIR/curves.csv, DIR/summary.json and DIR/checkpoint.pt; "
+                                    "rerunning the same command on DIR resumes.")
+    tr.add_argument("--algo", required=True, choices=ALGOS,
+                    help="sac (standard actor-critic), mlac, dyna-sac or dyna-mlac")
+    tr.add_argument("--setting", default="hard", choices=("hard", "normal"),
+                    help="hard: ±1.5 V, threshold −1700 (Fig. 2a); normal: ±3 V, −1000 (Fig. 2b)")
+    tr.add_argument("--updates", type=_positive_int, default=None,
+                    help="planning updates per control step P (Dyna only; default 64)")
+    tr.add_argument("--seeds", type=_positive_int, default=8, help="number of learners (seeds)")
+    tr.add_argument("--seed0", type=_nonnegative_int, default=0,
+                    help="first seed; learner i gets seed0 + i")
+    tr.add_argument("--episodes", type=_positive_int, default=100, help="learning episodes")
+    tr.add_argument("--out", required=True, help="output directory")
+    tr.add_argument("--quiet", action="store_true", help="no progress bar")
+    tr.set_defaults(func=_train)
+
+    sw = sub.add_parser("sweep", help="run every cell of a paper figure",
+                        description="Run the cells of Fig. 2a (hard), Fig. 2b (normal) or Fig. 3 "
+                                    "(memory sizes), one batched process per cell in a pool of "
+                                    "J workers; finished cells are skipped.")
+    sw.add_argument("figure", choices=("fig2a", "fig2b", "fig3"))
+    g = sw.add_mutually_exclusive_group()
+    g.add_argument("--quick", action="store_true", help="few cells, short budgets (default)")
+    g.add_argument("--full", action="store_true", help="the paper's grid and budgets")
+    sw.add_argument("--seeds", type=_positive_int, default=None,
+                    help="learners per cell (default 4 quick, 32 full)")
+    sw.add_argument("--seed0", type=_nonnegative_int, default=0, help="first seed")
+    sw.add_argument("--jobs", type=_positive_int, default=2, help="worker processes")
+    sw.add_argument("--out", required=True, help="output directory")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw.set_defaults(func=_sweep)
+
+    for name, func, text in (("plot", _plot, "rebuild the figures of a sweep directory"),
+                             ("report", _report, "rebuild and print report.md of a sweep")):
+        p = sub.add_parser(name, help=text, description=text)
+        p.add_argument("dir", help="sweep output directory")
+        p.set_defaults(func=func)
+
+    sh = sub.add_parser("show", help="heat maps of V and π with the greedy trajectory, and a GIF",
+                        description="For a `dynamlac train` directory: value_policy.png and "
+                                    "swingup.gif of one learner.")
+    sh.add_argument("dir", help="train output directory")
+    sh.add_argument("--learner", type=_nonnegative_int, default=0, help="which learner")
+    sh.set_defaults(func=_show)
+
     demo = sub.add_parser("demo", help="roll out the batched pendulum under constant voltages")
-    demo.add_argument("--num-envs", type=int, default=5, help="pendulums in the batch (>= 1)")
+    demo.add_argument("--num-envs", type=_positive_int, default=5, help="pendulums in the batch")
     demo.add_argument("--u-max", type=float, default=3.0, help="voltage bound in V (> 0)")
     demo.set_defaults(func=_demo)
     return parser
@@ -36,7 +189,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except (ValueError, FileNotFoundError) as err:
+        print(f"dynamlac {args.command}: error: {err}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

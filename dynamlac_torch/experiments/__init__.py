@@ -1,0 +1,25 @@
+"""Experiments: rise-time statistics, the Fig. 2a/2b/3 sweeps, result files, reports, figures."""
+
+from .grids import FIGURES, PAPER_FIG2, PAPER_FIG3, Cell, figure_cells
+from .runner import RunConfig, load_summary, read_curves, run, summarize_curves
+from .stats import CellStats, cell_stats, first_above, k_in_a_row
+from .sweep import aggregate, run_sweep
+
+__all__ = [
+    "FIGURES",
+    "PAPER_FIG2",
+    "PAPER_FIG3",
+    "Cell",
+    "CellStats",
+    "RunConfig",
+    "aggregate",
+    "cell_stats",
+    "figure_cells",
+    "first_above",
+    "k_in_a_row",
+    "load_summary",
+    "read_curves",
+    "run",
+    "run_sweep",
+    "summarize_curves",
+]

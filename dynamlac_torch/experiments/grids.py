@@ -1,0 +1,143 @@
+"""The paper's sweep grids, episode budgets and published numbers (SPEC.md §13.5, §13.6, §14)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+__all__ = ["FIGURES", "PAPER_FIG2", "PAPER_FIG3", "Cell", "figure_cells"]
+
+P_GRID = (1, 2, 4, 8, 16, 32, 64, 128, 256, 512)
+#: learning-episode budgets per P (SPEC.md §13.5)
+BUDGETS = {
+    ("hard", "dyna_sac"): dict(zip(P_GRID, (300, 300, 250, 200, 150, 100, 50, 50, 40, 30))),
+    ("hard", "dyna_mlac"): dict(zip(P_GRID, (300, 300, 250, 200, 150, 100, 50, 50, 40, 30))),
+    ("normal", "dyna_sac"): dict(zip(P_GRID, (300, 300, 300, 300, 300, 300, 300, 50, 50, 20))),
+    ("normal", "dyna_mlac"): dict(zip(P_GRID, (300, 300, 300, 300, 300, 300, 50, 50, 50, 20))),
+}
+NON_DYNA_EPISODES = 600
+
+#: Fig. 3: memory sizes and the k used with each, per component (SPEC.md §14.3)
+FIG3_SIZES = (15, 30, 60, 125, 250, 500, 1000, 2000)
+FIG3_K = {
+    "actor": (2, 2, 2, 2, 3, 5, 10, 20),
+    "critic": (2, 2, 2, 3, 5, 10, 20, 40),
+    "model": (2, 3, 5, 10, 10, 20, 20, 40),
+}
+
+# Published rise times (first_above): (converged, runs, mean, ci_low, ci_high); P = 1 is the
+# plotted 2^0 point, i.e. the SAC / MLAC value (SPEC.md §14.1, §14.2).
+PAPER_FIG2 = {
+    "hard": {
+        "dyna_sac": {1: (32, 32, 130.6, 112.7, 148.5), 2: (32, 32, 103.8, 86.4, 121.2),
+                     4: (32, 32, 89.8, 71.7, 107.9), 8: (27, 32, 53.6, 43.2, 63.9),
+                     16: (28, 32, 37.6, 25.0, 50.2), 32: (25, 32, 34.2, 22.6, 45.8),
+                     64: (23, 32, 15.0, 11.5, 18.5), 128: (27, 32, 14.7, 10.7, 18.6),
+                     256: (26, 32, 9.7, 6.9, 12.5), 512: (25, 32, 13.0, 9.5, 16.6)},
+        "dyna_mlac": {1: (31, 32, 95.9, 78.7, 113.0), 2: (31, 32, 59.7, 52.0, 67.5),
+                      4: (32, 32, 53.6, 44.5, 62.8), 8: (32, 32, 35.0, 23.2, 46.8),
+                      16: (31, 32, 30.5, 19.2, 41.7), 32: (27, 32, 17.8, 13.6, 22.0),
+                      64: (28, 32, 10.6, 8.3, 13.0), 128: (27, 32, 8.6, 6.1, 11.0),
+                      256: (25, 32, 11.4, 8.1, 14.7), 512: (17, 32, 8.2, 5.7, 10.8)},
+    },
+    "normal": {
+        "dyna_sac": {1: (24, 40, 142.9, 102.5, 183.3), 2: (40, 40, 82.5, 64.6, 100.5),
+                     4: (37, 40, 52.2, 40.7, 63.7), 8: (36, 40, 45.8, 38.3, 53.2),
+                     16: (36, 40, 31.2, 23.2, 39.3), 32: (34, 40, 14.0, 11.5, 16.6),
+                     64: (39, 40, 31.3, 8.4, 54.1), 128: (34, 40, 5.2, 4.3, 6.2),
+                     256: (34, 40, 4.4, 2.4, 6.5), 512: (34, 40, 2.7, 2.1, 3.4)},
+        "dyna_mlac": {1: (32, 40, 137.5, 103.2, 171.8), 2: (31, 40, 98.0, 75.1, 120.9),
+                      4: (35, 40, 72.5, 59.7, 85.4), 8: (36, 40, 52.5, 39.8, 65.2),
+                      16: (36, 40, 32.4, 23.8, 41.1), 32: (37, 40, 16.5, 13.6, 19.4),
+                      64: (30, 40, 9.1, 7.6, 10.6), 128: (30, 40, 7.0, 4.5, 9.6),
+                      256: (36, 40, 4.4, 3.3, 5.5), 512: (36, 40, 3.1, 2.1, 4.1)},
+    },
+}
+#: The plotted 2^0 points are the non-Dyna algorithms.
+PAPER_NON_DYNA = {"dyna_sac": "sac", "dyna_mlac": "mlac"}
+
+#: Fig. 3, episode-20 greedy return: (mean, 95% CI half-width) per component and N.
+PAPER_FIG3 = {
+    "actor": dict(zip(FIG3_SIZES, ((-4702, 978), (-4135, 169), (-3723, 214), (-3040, 353),
+                                   (-2474, 522), (-1181, 469), (-793, 36), (-1198, 382)))),
+    "critic": dict(zip(FIG3_SIZES, ((-4615, 188), (-4650, 142), (-4786, 129), (-4439, 176),
+                                    (-1573, 604), (-1174, 340), (-1041, 333), (-1077, 298)))),
+    "model": dict(zip(FIG3_SIZES, ((-4076, 572), (-3096, 537), (-1629, 521), (-1380, 535),
+                                   (-1088, 345), (-985, 344), (-850, 90), (-1017, 345)))),
+}
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One point of a sweep: an algorithm, a setting, P, an episode budget, optional overrides."""
+
+    figure: str
+    algorithm: str
+    setting: str
+    episodes: int
+    planning_steps: int | None = None
+    overrides: tuple[tuple[str, int], ...] = field(default_factory=tuple)
+    component: str | None = None
+    memory: int | None = None
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["overrides"] = [list(o) for o in self.overrides]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Cell:
+        d = dict(d)
+        d["overrides"] = tuple(tuple(o) for o in d["overrides"])
+        return cls(**d)
+
+    @property
+    def name(self) -> str:
+        parts = [self.algorithm, self.setting]
+        if self.planning_steps is not None:
+            parts.append(f"P{self.planning_steps}")
+        if self.component is not None:
+            parts.append(f"{self.component}{self.memory}")
+        return "_".join(parts)
+
+
+def figure_cells(figure: str, preset: str = "quick") -> list[Cell]:
+    """The cells of ``fig2a``, ``fig2b`` or ``fig3`` for the ``quick`` or ``full`` preset."""
+    if figure not in FIGURES:
+        raise ValueError(f"figure must be one of {sorted(FIGURES)}, got {figure!r}")
+    if preset not in ("quick", "full"):
+        raise ValueError(f"preset must be 'quick' or 'full', got {preset!r}")
+    return FIGURES[figure](preset)
+
+
+def _fig2(setting: str, figure: str, preset: str) -> list[Cell]:
+    if preset == "full":
+        cells = [Cell(figure, a, setting, NON_DYNA_EPISODES) for a in ("sac", "mlac")]
+        for algo in ("dyna_sac", "dyna_mlac"):
+            for P in P_GRID:
+                cells.append(Cell(figure, algo, setting, BUDGETS[(setting, algo)][P], P))
+        return cells
+    # Quick: the shape of the trade-off in minutes — the two rules without planning and the
+    # Dyna variants at 4 and 16 planning updates per step, with short budgets.
+    cells = [Cell(figure, a, setting, 40) for a in ("sac", "mlac")]
+    for algo in ("dyna_sac", "dyna_mlac"):
+        cells += [Cell(figure, algo, setting, 30, 4), Cell(figure, algo, setting, 20, 16)]
+    return cells
+
+
+def _fig3(preset: str) -> list[Cell]:
+    sizes = FIG3_SIZES if preset == "full" else (60, 500)
+    cells = []
+    for comp, ks in FIG3_K.items():
+        for N, k in zip(FIG3_SIZES, ks):
+            if N in sizes:
+                over = ((f"{comp}_memory", N), (f"{comp}_k", k))
+                cells.append(Cell("fig3", "dyna_mlac", "normal", 20 if preset == "full" else 10,
+                                  64 if preset == "full" else 16, over, comp, N))
+    return cells
+
+
+FIGURES = {
+    "fig2a": lambda preset: _fig2("hard", "fig2a", preset),
+    "fig2b": lambda preset: _fig2("normal", "fig2b", preset),
+    "fig3": _fig3,
+}

@@ -1,0 +1,111 @@
+"""Matplotlib figures drawn like the paper's (Fig. 2: rise time vs log2 P; Fig. 3: end
+performance vs memory size), and learning curves."""
+
+from __future__ import annotations
+
+import math
+import os
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from .grids import PAPER_FIG2, PAPER_FIG3  # noqa: E402
+from .report import end_performance  # noqa: E402
+from .runner import read_curves  # noqa: E402
+from .stats import CellStats  # noqa: E402
+
+__all__ = ["plot_sweep"]
+
+COLORS = {"dyna_sac": "tab:blue", "dyna_mlac": "tab:red", "sac": "tab:blue", "mlac": "tab:red"}
+NON_DYNA = {"dyna_sac": "sac", "dyna_mlac": "mlac"}
+
+
+def _save(fig, path: str) -> str:
+    tmp = path + ".tmp.png"
+    fig.savefig(tmp, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
+
+
+def plot_fig2(out: str, meta: dict, done: list) -> str:
+    by = {(c.algorithm, c.planning_steps): CellStats(**s["stats"]["first_above"]) for c, s in done}
+    setting = done[0][0].setting
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for algo in ("dyna_sac", "dyna_mlac"):
+        pts = []
+        base = by.get((NON_DYNA[algo], None))
+        if base is not None and base.mean is not None:  # the paper's 2^0 point
+            pts.append((0, base))
+        for (a, P), st in sorted(by.items(), key=lambda kv: kv[0][1] or 0):
+            if a == algo and P is not None and P > 1 and st.mean is not None:
+                pts.append((math.log2(P), st))
+        if pts:
+            x = [p[0] for p in pts]
+            ax.plot(x, [p[1].mean for p in pts], "-o", color=COLORS[algo], label=f"{algo} (ours)")
+            lo = [p[1].ci_low if p[1].ci_low is not None else p[1].mean for p in pts]
+            hi = [p[1].ci_high if p[1].ci_high is not None else p[1].mean for p in pts]
+            ax.fill_between(x, lo, hi, color=COLORS[algo], alpha=0.2)
+        one = by.get((algo, 1))
+        if one is not None and one.mean is not None:
+            ax.plot([0], [one.mean], "s", mfc="none", color=COLORS[algo], label=f"{algo} P=1 (ours)")
+        paper = PAPER_FIG2[setting][algo]
+        px = sorted(paper)
+        ax.plot([math.log2(p) for p in px], [paper[p][2] for p in px], "--", color=COLORS[algo],
+                alpha=0.6, label=f"{algo} (paper)")
+    ax.set_xlabel("log2(updates per control step)")
+    ax.set_ylabel("rise time [episodes]")
+    ax.set_title(f"{meta['figure']}: {setting} setting, {len(meta['seeds'])} seeds "
+                 f"({meta['preset']})")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, os.path.join(out, f"{meta['figure']}.png"))
+
+
+def plot_fig3(out: str, meta: dict, done: list) -> str:
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    colors = {"actor": "tab:green", "critic": "tab:purple", "model": "tab:orange"}
+    for comp in ("actor", "critic", "model"):
+        pts = sorted((c.memory, end_performance(read_curves(os.path.join(out, "cells", c.name))))
+                     for c, _ in done if c.component == comp)
+        if pts:
+            xs = [p[0] for p in pts]
+            means = [p[1][0] for p in pts]
+            halves = [p[1][1] or 0.0 for p in pts]
+            ax.plot(xs, means, "-o", color=colors[comp], label=f"{comp} (ours)")
+            ax.fill_between(xs, [m - h for m, h in zip(means, halves)],
+                            [m + h for m, h in zip(means, halves)], color=colors[comp], alpha=0.2)
+        paper = PAPER_FIG3[comp]
+        ax.plot(list(paper), [v[0] for v in paper.values()], "--", color=colors[comp], alpha=0.6,
+                label=f"{comp} (paper)")
+    ax.set_xscale("log")
+    ax.set_xlabel("memory size N")
+    ax.set_ylabel("greedy return, last episode")
+    ax.set_title(f"fig3: Dyna-MLAC, ±3 V, {len(meta['seeds'])} seeds ({meta['preset']})")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, os.path.join(out, "fig3.png"))
+
+
+def plot_learning_curves(out: str, meta: dict, done: list) -> str:
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for cell, s in done:
+        c = read_curves(os.path.join(out, "cells", cell.name))
+        ax.plot(range(1, c.shape[1] + 1), c.mean(0).tolist(), label=cell.name, lw=1)
+    if done and done[0][1].get("threshold") is not None:
+        ax.axhline(done[0][1]["threshold"], color="k", lw=0.8, ls=":")
+    ax.set_xlabel("learning episode")
+    ax.set_ylabel("mean greedy return")
+    ax.set_title(f"{meta['figure']}: learning curves")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=6, ncol=2)
+    return _save(fig, os.path.join(out, "learning_curves.png"))
+
+
+def plot_sweep(out: str, meta: dict, done: list) -> list[str]:
+    if not done:
+        return []
+    main = plot_fig3(out, meta, done) if meta["figure"] == "fig3" else plot_fig2(out, meta, done)
+    return [main, plot_learning_curves(out, meta, done)]

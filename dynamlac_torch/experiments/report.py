@@ -1,0 +1,84 @@
+"""``report.md``: our rise times / end performance next to the paper's (SPEC.md §14)."""
+
+from __future__ import annotations
+
+import math
+import os
+import statistics
+
+from .grids import PAPER_FIG2, PAPER_FIG3, PAPER_NON_DYNA
+from .runner import atomic_write_text, read_curves
+from .stats import CellStats
+
+__all__ = ["end_performance", "paper_fig2", "write_report"]
+
+
+def paper_fig2(setting: str, algorithm: str, planning_steps: int | None):
+    """Published (conv, runs, mean, low, high) for a cell, or None (genuine P = 1 Dyna runs)."""
+    table = PAPER_FIG2[setting]
+    if planning_steps is None:
+        dyna = {v: k for k, v in PAPER_NON_DYNA.items()}[algorithm]
+        return table[dyna][1]
+    if planning_steps == 1:
+        return None  # the paper's 2^0 point is the non-Dyna algorithm
+    return table[algorithm].get(planning_steps)
+
+
+def end_performance(curves) -> tuple[float, float | None, int]:
+    """Mean of the last-episode greedy return, 95% CI half-width (1.96·sd/√n), n."""
+    last = [float(x) for x in curves[:, -1]]
+    n = len(last)
+    mean = statistics.fmean(last)
+    half = 1.96 * statistics.stdev(last) / math.sqrt(n) if n > 1 else None
+    return mean, half, n
+
+
+def _overlap(lo, hi, plo, phi) -> str:
+    if lo is None or plo is None:
+        return "–"
+    return "yes" if lo <= phi and plo <= hi else "**no**"
+
+
+def write_report(out: str, meta: dict, done: list, figures: list[str]) -> str:
+    fig, preset, seeds = meta["figure"], meta["preset"], meta["seeds"]
+    lines = [f"# {fig} — {preset} preset, {len(seeds)} seeds ({seeds[0]}…{seeds[-1]})", ""]
+    wall = sum(s["wall_time_s"] for _, s in done)
+    lines.append(f"{len(done)} finished cells; summed cell wall time {wall / 60:.1f} min.")
+    lines.append("")
+    if fig == "fig3":
+        lines += ["Episode-20 greedy return (mean ± 95% CI half-width) of Dyna-MLAC, ±3 V, "
+                  "varying one memory at a time.", "",
+                  "| component | N | k | ours | paper | CIs overlap |", "|---|---|---|---|---|---|"]
+        for cell, s in done:
+            curves = read_curves(os.path.join(out, "cells", cell.name))
+            mean, half, n = end_performance(curves)
+            ours = f"{mean:.0f} ± {half:.0f} (n={n}, episode {curves.shape[1]})" if half else f"{mean:.0f}"
+            pm, ph = PAPER_FIG3[cell.component][cell.memory]
+            k = dict(cell.overrides)[f"{cell.component}_k"]
+            ov = _overlap(mean - (half or 0), mean + (half or 0), pm - ph, pm + ph)
+            lines.append(f"| {cell.component} | {cell.memory} | {k} | {ours} | {pm} ± {ph} | {ov} |")
+    else:
+        thr = done[0][1]["threshold"] if done else None
+        lines += [f"Rise time in learning episodes (threshold {thr}); mean [95% CI] (converged/runs). "
+                  "`first_above` is the published figures' rule; the paper's numbers are "
+                  "`first_above` (32 runs hard, 40 normal). The P = 1 paper entry of Dyna is the "
+                  "SAC/MLAC value; our genuine P = 1 Dyna runs have no published counterpart.", "",
+                  "| algorithm | P | episodes | ours first_above | paper | CIs overlap | "
+                  "ours k_in_a_row (3) | ours first ≥ thr−100 | wall [s] |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for cell, s in done:
+            st = {r: CellStats(**s["stats"][r]) for r in s["stats"]}
+            fa = st["first_above"]
+            p = paper_fig2(cell.setting, cell.algorithm, cell.planning_steps)
+            ptxt = "–" if p is None else f"{p[2]:.1f} [{p[3]:.1f}, {p[4]:.1f}] ({p[0]}/{p[1]})"
+            ov = "–" if p is None else _overlap(fa.ci_low, fa.ci_high, p[3], p[4])
+            P = "–" if cell.planning_steps is None else cell.planning_steps
+            lines.append(
+                f"| {cell.algorithm} | {P} | {cell.episodes} | {fa.format()} | {ptxt} | {ov} | "
+                f"{st['k_in_a_row'].format()} | {st['first_above_relaxed'].format()} | "
+                f"{s['wall_time_s']:.0f} |")
+    if figures:
+        lines += ["", *[f"![{os.path.basename(f)}]({os.path.basename(f)})" for f in figures]]
+    text = "\n".join(lines) + "\n"
+    atomic_write_text(os.path.join(out, "report.md"), text)
+    return text

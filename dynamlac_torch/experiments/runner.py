@@ -1,0 +1,280 @@
+"""One training run of B learners with result files, checkpoints and resumption.
+
+``run(config, out_dir)`` writes, in ``out_dir``:
+
+* ``config.json`` — the full configuration (a rerun with another configuration is refused);
+* ``checkpoint.pt`` — after every learning episode: memories, traces, rollout state, noise
+  counters, learning curves so far, wall time (written atomically: temporary file, then rename);
+* ``curves.csv`` — columns ``learner, seed, episode, return`` (greedy return after each episode);
+* ``summary.json`` — configuration, rise times under both rules, their statistics, wall time and
+  planning counts.
+
+Rerunning on the same directory resumes from the checkpoint (or returns the finished summary).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
+
+import torch
+from torchrl.trainers import Trainer, TrainerHookBase
+
+from .._validation import check_choice, check_int
+from ..params import get_preset
+from ..trainers import SETTINGS, LLRActorCriticTrainer, make_trainer
+from .stats import cell_stats, first_above, k_in_a_row
+
+__all__ = ["RunConfig", "atomic_write_text", "load_summary", "run", "summarize_curves"]
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """What one run trains (all fields are written to ``config.json``).
+
+    Attributes:
+        algorithm: ``sac`` (= ``standard_ac``), ``mlac``, ``dyna_sac`` or ``dyna_mlac``.
+        setting: ``hard`` (±1.5 V, threshold −1700) or ``normal`` (±3 V, threshold −1000).
+        episodes: learning episodes E ≥ 1.
+        seeds: one seed per learner (B = len(seeds)).
+        planning_steps: P for the Dyna algorithms (None: the preset's 64); None for SAC/MLAC.
+        overrides: learner-parameter overrides, e.g. ``{"critic_memory": 250, "critic_k": 5}``.
+        rise_k: window of the k_in_a_row rule.
+    """
+
+    algorithm: str
+    setting: str
+    episodes: int
+    seeds: tuple[int, ...]
+    planning_steps: int | None = None
+    overrides: dict[str, Any] = field(default_factory=dict)
+    rise_k: int = 3
+
+    def __post_init__(self) -> None:
+        preset = get_preset(self.algorithm)
+        object.__setattr__(self, "algorithm", preset.name)
+        check_choice("setting", self.setting, tuple(SETTINGS))
+        check_int("episodes", self.episodes, 1)
+        seeds = tuple(int(s) for s in self.seeds)
+        if not seeds:
+            raise ValueError("seeds must hold at least one seed")
+        if any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
+            raise ValueError(f"seeds must be distinct integers >= 0, got {list(seeds)}")
+        object.__setattr__(self, "seeds", seeds)
+        if self.planning_steps is not None:
+            if preset.planner is None:
+                raise ValueError(f"planning_steps applies to the Dyna algorithms, not {preset.name}")
+            check_int("planning_steps", self.planning_steps, 1)
+        check_int("rise_k", self.rise_k, 1)
+        self.preset()  # validates the overrides (LearnerParams checks every field)
+
+    @property
+    def threshold(self) -> float:
+        return SETTINGS[self.setting]["threshold"]
+
+    def preset(self):
+        preset = get_preset(self.algorithm)
+        if self.overrides:
+            unknown = set(self.overrides) - set(preset.learner.__dataclass_fields__)
+            if unknown:
+                raise ValueError(f"overrides: unknown learner parameter(s) {sorted(unknown)}")
+            preset = replace(preset, learner=replace(preset.learner, **self.overrides))
+        if self.planning_steps is not None:
+            preset = preset.with_planning_steps(self.planning_steps)
+        return preset
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["seeds"] = list(self.seeds)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> RunConfig:
+        d = dict(d)
+        d["seeds"] = tuple(d["seeds"])
+        return cls(**d)
+
+
+def atomic_write_text(path: str, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and an atomic rename."""
+    tmp = f"{path}.tmp.{os.getpid()}"
+    with open(tmp, "w") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _atomic_torch_save(obj: Any, path: str) -> None:
+    tmp = f"{path}.tmp.{os.getpid()}"
+    with open(tmp, "wb") as f:
+        torch.save(obj, f)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def summarize_curves(curves: torch.Tensor, config: RunConfig) -> dict:
+    """Rise times per learner (both rules and the threshold − 100 robustness column) and stats."""
+    thr, k = config.threshold, config.rise_k
+    rows = [c.tolist() for c in curves]
+    fa = [first_above(c, thr) for c in rows]
+    kr = [k_in_a_row(c, thr, k) for c in rows]
+    relaxed = [first_above(c, thr - 100) for c in rows]
+    return {
+        "threshold": thr,
+        "rise_times": {
+            "first_above": fa,
+            "k_in_a_row": kr,
+            "k_in_a_row_window_end": [None if r is None else r + k - 1 for r in kr],
+            "first_above_relaxed": relaxed,
+        },
+        "stats": {
+            "first_above": cell_stats(fa).as_dict(),
+            "k_in_a_row": cell_stats(kr).as_dict(),
+            "first_above_relaxed": cell_stats(relaxed).as_dict(),
+        },
+        "final_return_mean": float(curves[:, -1].mean()) if curves.shape[1] else math.nan,
+    }
+
+
+class _CheckpointHook(TrainerHookBase):
+    """Writes the run's checkpoint after every evaluated episode (``post_steps_log``)."""
+
+    def __init__(self, save) -> None:
+        self.save = save
+
+    def __call__(self, batch=None):
+        if batch is not None and bool(batch["next", "done"].all()):
+            self.save()
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        return
+
+    def register(self, trainer: Trainer, name: str = "run_checkpoint") -> None:
+        trainer.register_op("post_steps_log", self)
+
+
+def load_summary(out_dir: str) -> dict | None:
+    """The finished run's summary, or None if the run is not finished or its files are corrupt."""
+    path = os.path.join(out_dir, "summary.json")
+    if not os.path.exists(path):
+        return None
+    try:
+        with open(path) as f:
+            summary = json.load(f)
+        complete = summary.get("episodes_done") == summary["config"]["episodes"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return summary if complete else None
+
+
+def _check_config(out_dir: str, config: RunConfig) -> None:
+    path = os.path.join(out_dir, "config.json")
+    if os.path.exists(path):
+        try:
+            with open(path) as f:
+                old = json.load(f)
+        except ValueError:
+            old = None
+        if old is not None and old != config.to_dict():
+            raise ValueError(
+                f"output directory {out_dir!r} holds results of a different configuration "
+                f"({old}); choose another --out"
+            )
+    atomic_write_text(path, json.dumps(config.to_dict(), indent=2) + "\n")
+
+
+def run(config: RunConfig, out_dir: str, *, progress: bool = False,
+        on_episode=None) -> dict:
+    """Train (or resume, or return) the run of ``config`` in ``out_dir``; returns its summary."""
+    os.makedirs(out_dir, exist_ok=True)
+    _check_config(out_dir, config)
+    done = load_summary(out_dir)
+    if done is not None:
+        return done
+    ckpt_path = os.path.join(out_dir, "checkpoint.pt")
+    state = None
+    if os.path.exists(ckpt_path):
+        try:
+            state = torch.load(ckpt_path, weights_only=False)
+        except Exception:  # a corrupt checkpoint is recomputed, never used
+            state = None
+    episodes_done = 0 if state is None else int(state["episodes_done"])
+    wall_before = 0.0 if state is None else float(state["wall_time"])
+    prev_curves = None if state is None else state["curves"]
+    remaining = config.episodes - episodes_done
+    B = len(config.seeds)
+    trainer: LLRActorCriticTrainer | None = None
+    if remaining > 0:
+        trainer = make_trainer(config.preset(), B, list(config.seeds), setting=config.setting,
+                               episodes=remaining, progress_bar=progress)
+        if state is not None:
+            trainer.learner.load_state_dict(state["learner"])
+            if trainer.planner_hook is not None:
+                trainer.planner_hook.load_state_dict(state["planner"])
+            trainer.evaluator.load_state_dict({"curves": prev_curves})
+        t0 = time.time()
+
+        def save() -> None:
+            hook = trainer.planner_hook
+            _atomic_torch_save({
+                "episodes_done": trainer.evaluator.episodes,
+                "learner": trainer.learner.state_dict(),
+                "planner": None if hook is None else hook.state_dict(),
+                "curves": trainer.evaluator.curves,
+                "wall_time": wall_before + time.time() - t0,
+                "config": config.to_dict(),
+            }, ckpt_path)
+            if on_episode is not None:
+                on_episode(trainer.evaluator.episodes)
+
+        _CheckpointHook(save).register(trainer)
+        trainer.train()
+        curves = trainer.evaluator.curves
+        wall = wall_before + time.time() - t0
+    else:
+        curves, wall = prev_curves, wall_before
+    summary = {"config": config.to_dict(), "episodes_done": int(curves.shape[1]),
+               "wall_time_s": wall}
+    summary.update(summarize_curves(curves, config))
+    if trainer is not None and trainer.planner_hook is not None:
+        p = trainer.planner_hook.planner
+        summary["planning"] = {"updates": p.updates, "skipped": p.skipped.tolist(),
+                               "restarts": p.restarts.tolist()}
+    elif state is not None and state.get("planner") is not None:
+        p = state["planner"]["planner"]
+        summary["planning"] = {"updates": p["updates"], "skipped": p["skipped"].tolist(),
+                               "restarts": p["restarts"].tolist()}
+    atomic_write_text(os.path.join(out_dir, "curves.csv"), curves_csv(curves, config.seeds))
+    atomic_write_text(os.path.join(out_dir, "summary.json"), json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def curves_csv(curves: torch.Tensor, seeds: Sequence[int]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["learner", "seed", "episode", "return"])
+    for b, seed in enumerate(seeds):
+        for e, r in enumerate(curves[b].tolist(), start=1):
+            w.writerow([b, seed, e, repr(float(r))])
+    return buf.getvalue()
+
+
+def read_curves(out_dir: str) -> torch.Tensor:
+    """Learning curves [B, E] from ``curves.csv``."""
+    rows: dict[int, list[float]] = {}
+    with open(os.path.join(out_dir, "curves.csv")) as f:
+        for row in csv.DictReader(f):
+            rows.setdefault(int(row["learner"]), []).append(float(row["return"]))
+    return torch.tensor([rows[b] for b in sorted(rows)], dtype=torch.float64)

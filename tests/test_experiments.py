@@ -1,0 +1,204 @@
+"""Experiments: rise-time statistics, result files, resume, a tiny sweep end to end, the CLI."""
+
+import json
+import math
+import os
+
+import pytest
+import torch
+
+from dynamlac_torch.cli import main
+from dynamlac_torch.experiments import (
+    Cell,
+    RunConfig,
+    cell_stats,
+    figure_cells,
+    first_above,
+    k_in_a_row,
+    read_curves,
+    run,
+    run_sweep,
+)
+
+# ---------------------------------------------------------------------------------------------
+# Rise-time rules on synthetic curves.
+# ---------------------------------------------------------------------------------------------
+
+
+def test_first_above_and_never():
+    assert first_above([-3000, -1800, -1650, -1900], -1700) == 3
+    assert first_above([-3000, -1800], -1700) is None
+    assert first_above([-3000, -1700], -1700) == 2          # ≥, and the last episode counts
+
+
+def test_k_in_a_row_restarts_after_a_dip():
+    curve = [-2000, -1600, -1650, -1800, -1600, -1690, -1500, -2500]
+    assert k_in_a_row(curve, -1700, 3) == 5                 # window 5..7, not 2..3
+    assert k_in_a_row(curve, -1700, 2) == 2
+    assert k_in_a_row([-1600, -1600], -1700, 3) is None
+    assert k_in_a_row([-2000, -1600, -1600, -1600], -1700, 3) == 2  # window ends in the last one
+    with pytest.raises(ValueError, match="k"):
+        k_in_a_row([0.0], 0.0, 0)
+
+
+def test_cell_stats_formulas():
+    st = cell_stats([10, 20, None, 30, None])
+    assert (st.n_runs, st.n_converged, st.n_never) == (5, 3, 2)
+    assert st.converged_fraction == 0.6 and st.mean == 20 and st.median == 20
+    assert math.isclose(st.sd, 10.0)
+    assert math.isclose(st.ci_low, 20 - 1.96 * 10 / math.sqrt(3))
+    one = cell_stats([7, None])
+    assert one.mean == 7 and one.sd is None and one.ci_low is None
+    none = cell_stats([None, None])
+    assert none.mean is None and none.n_never == 2 and "never" in none.format()
+
+
+def test_paper_grids():
+    cells = figure_cells("fig2a", "full")
+    assert len(cells) == 2 + 2 * 10
+    budgets = {(c.algorithm, c.planning_steps): c.episodes for c in cells}
+    assert budgets[("sac", None)] == 600 and budgets[("dyna_mlac", 512)] == 30
+    assert budgets[("dyna_sac", 4)] == 250
+    f3 = figure_cells("fig3", "full")
+    assert len(f3) == 24 and all(c.setting == "normal" and c.planning_steps == 64 for c in f3)
+    actor2000 = [c for c in f3 if c.component == "actor" and c.memory == 2000][0]
+    assert dict(actor2000.overrides) == {"actor_memory": 2000, "actor_k": 20}
+    with pytest.raises(ValueError, match="figure"):
+        figure_cells("fig9")
+
+
+# ---------------------------------------------------------------------------------------------
+# One run: result files, resume, refusal of a different configuration.
+# ---------------------------------------------------------------------------------------------
+CFG = RunConfig("dyna_mlac", "hard", 3, (0, 1), planning_steps=2)
+
+
+def test_run_writes_files_and_resumes_bitwise(tmp_path):
+    full = run(CFG, str(tmp_path / "full"))
+    assert full["episodes_done"] == 3
+    for name in ("config.json", "checkpoint.pt", "curves.csv", "summary.json"):
+        assert (tmp_path / "full" / name).exists()
+    ref = read_curves(str(tmp_path / "full"))
+    assert ref.shape == (2, 3)
+
+    class Stop(Exception):
+        pass
+
+    def stop_after_first(e):
+        if e == 1:
+            raise Stop
+
+    with pytest.raises(Stop):
+        run(CFG, str(tmp_path / "cut"), on_episode=stop_after_first)
+    assert not (tmp_path / "cut" / "summary.json").exists()
+    resumed = run(CFG, str(tmp_path / "cut"))
+    assert torch.equal(read_curves(str(tmp_path / "cut")), ref)
+    assert resumed["rise_times"] == full["rise_times"]
+    assert resumed["planning"] == full["planning"]  # counters restored with the checkpoint
+
+
+def test_finished_run_is_not_recomputed_and_other_config_refused(tmp_path):
+    d = str(tmp_path / "r")
+    run(RunConfig("sac", "hard", 1, (0,)), d)
+    mtime = os.path.getmtime(os.path.join(d, "curves.csv"))
+    run(RunConfig("sac", "hard", 1, (0,)), d)
+    assert os.path.getmtime(os.path.join(d, "curves.csv")) == mtime
+    with pytest.raises(ValueError, match="different configuration"):
+        run(RunConfig("mlac", "hard", 1, (0,)), d)
+    with open(os.path.join(d, "config.json")) as f:
+        assert json.load(f)["algorithm"] == "sac"
+
+
+def test_corrupt_summary_is_recomputed(tmp_path):
+    d = str(tmp_path / "r")
+    run(RunConfig("sac", "hard", 1, (0,)), d)
+    with open(os.path.join(d, "summary.json"), "w") as f:
+        f.write('{"config": {"episodes": 1}, "episodes_do')
+    s = run(RunConfig("sac", "hard", 1, (0,)), d)
+    assert s["episodes_done"] == 1
+    with open(os.path.join(d, "summary.json")) as f:
+        assert json.load(f)["episodes_done"] == 1
+
+
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        (dict(algorithm="ppo"), "algorithm"),
+        (dict(setting="easy"), "setting"),
+        (dict(episodes=0), "episodes"),
+        (dict(seeds=()), "seeds"),
+        (dict(seeds=(1, 1)), "seeds"),
+        (dict(algorithm="sac", planning_steps=4), "planning_steps"),
+        (dict(overrides={"critic_mem": 3}), "overrides"),
+        (dict(overrides={"critic_k": 1}), "critic_k"),
+    ],
+)
+def test_run_config_bad_values(kwargs, field):
+    args = dict(algorithm="dyna_sac", setting="hard", episodes=2, seeds=(0,))
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=field):
+        RunConfig(**args)
+
+
+# ---------------------------------------------------------------------------------------------
+# A tiny sweep end to end.
+# ---------------------------------------------------------------------------------------------
+TINY = [Cell("fig2a", "sac", "hard", 3), Cell("fig2a", "dyna_mlac", "hard", 3, 2)]
+
+
+def test_tiny_sweep_end_to_end_and_skip(tmp_path):
+    out = str(tmp_path / "sw")
+    res = run_sweep("fig2a", out, seeds=2, jobs=1, progress=False, cells=TINY)
+    assert res["cells"] == 2 == res["expected"]
+    for name in ("rise_times.csv", "report.md", "fig2a.png", "learning_curves.png"):
+        assert os.path.exists(os.path.join(out, name)), name
+    with open(os.path.join(out, "rise_times.csv")) as f:
+        rows = f.read().strip().splitlines()
+    assert len(rows) == 1 + 2 * 2 and rows[0].startswith("cell,algorithm")
+    with open(os.path.join(out, "report.md")) as f:
+        report = f.read()
+    assert "| sac | – | 3 |" in report and "130.6 [112.7, 148.5]" in report
+    stamps = {c.name: os.path.getmtime(os.path.join(out, "cells", c.name, "summary.json"))
+              for c in TINY}
+    run_sweep("fig2a", out, seeds=2, jobs=1, progress=False, cells=TINY)
+    for c in TINY:
+        assert os.path.getmtime(os.path.join(out, "cells", c.name, "summary.json")) == stamps[c.name]
+    with pytest.raises(ValueError, match="different configuration"):
+        run_sweep("fig2a", out, seeds=3, jobs=1, progress=False, cells=TINY)
+
+
+# ---------------------------------------------------------------------------------------------
+# The command line.
+# ---------------------------------------------------------------------------------------------
+
+
+def test_cli_train_resume_and_show(tmp_path, capsys):
+    d = str(tmp_path / "t")
+    args = ["train", "--algo", "mlac", "--setting", "hard", "--seeds", "2", "--episodes", "2",
+            "--out", d, "--quiet"]
+    assert main(args) == 0
+    first = read_curves(d)
+    assert main(args) == 0                       # rerun: finished, nothing recomputed
+    assert torch.equal(read_curves(d), first)
+    out = capsys.readouterr().out
+    assert '"episodes": 2' in out
+    assert main(["show", d]) == 0
+    assert os.path.exists(os.path.join(d, "value_policy.png"))
+    assert os.path.exists(os.path.join(d, "swingup.gif"))
+
+
+def test_cli_bad_input(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["train", "--algo", "td3", "--out", str(tmp_path)])
+    with pytest.raises(SystemExit):
+        main(["train", "--algo", "sac", "--episodes", "0", "--out", str(tmp_path)])
+    with pytest.raises(SystemExit):
+        main(["sweep", "fig7", "--out", str(tmp_path)])
+    with pytest.raises(SystemExit, match="updates"):
+        main(["train", "--algo", "sac", "--updates", "4", "--out", str(tmp_path)])
+    d = str(tmp_path / "t")
+    assert main(["train", "--algo", "sac", "--episodes", "1", "--seeds", "1", "--out", d,
+                 "--quiet"]) == 0
+    assert main(["train", "--algo", "mlac", "--episodes", "1", "--seeds", "1", "--out", d,
+                 "--quiet"]) == 2
+    assert "different configuration" in capsys.readouterr().err
