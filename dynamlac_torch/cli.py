@@ -47,7 +47,8 @@ def _train(args: argparse.Namespace) -> int:
         raise SystemExit(f"dynamlac train: --updates applies to dyna-sac/dyna-mlac, not {args.algo}")
     config = RunConfig(args.algo, args.setting, args.episodes,
                        tuple(range(args.seed0, args.seed0 + args.seeds)),
-                       args.updates if dyna else None)
+                       args.updates if dyna else None,
+                       stop_when_converged=args.stop_when_converged)
     bar = None
     if not args.quiet:
         from tqdm import tqdm
@@ -147,6 +148,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="first seed; learner i gets seed0 + i")
     tr.add_argument("--episodes", type=_positive_int, default=100, help="learning episodes")
     tr.add_argument("--out", required=True, help="output directory")
+    tr.add_argument("--stop-when-converged", action="store_true",
+                    help="stop once every learner met both rise-time rules")
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
     tr.set_defaults(func=_train)
 

@@ -41,6 +41,16 @@ def test_k_in_a_row_restarts_after_a_dip():
         k_in_a_row([0.0], 0.0, 0)
 
 
+def test_converged_rule():
+    from dynamlac_torch.trainers import converged_rule
+
+    rule = converged_rule(-1700, 3)
+    c = torch.tensor([[-2000.0, -1600, -1600, -1600], [-1650, -1800, -1600, -1600]])
+    assert not rule(c)                                  # learner 1 has no 3-in-a-row window
+    c[1, 1] = -1650
+    assert rule(c)
+
+
 def test_cell_stats_formulas():
     st = cell_stats([10, 20, None, 30, None])
     assert (st.n_runs, st.n_converged, st.n_never) == (5, 3, 2)

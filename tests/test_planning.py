@@ -180,10 +180,15 @@ def test_dyna_mlac_learns_hard_setting():
     """Dyna-MLAC, P = 16, ±1.5 V, 8 learners, ≤ 60 episodes: most learners reach −1700.
 
     The paper: 31/32 within 150 episodes, mean rise time 30.5. Bound set from our measurement
-    (seeds 0–7; see the closing note): at least 5 of 8 reach −1700 within 60 episodes.
+    (seeds 0–7: 7 of 8 within 60 episodes, mean rise time 20, median 21): at least 5 of 8
+    reach −1700 within 60 episodes. Training stops as soon as 5 have (same rise times).
     """
+
+    def five_reached(curves):
+        return int((curves >= -1700).any(dim=1).sum()) >= 5
+
     trainer = make_trainer("dyna_mlac", 8, list(range(8)), setting="hard", episodes=60,
-                           planning_steps=16)
+                           planning_steps=16, stop_rule=five_reached)
     trainer.train()
     reached = (trainer.learning_curves >= -1700).any(dim=1)
     assert int(reached.sum()) >= 5, trainer.learning_curves.max(dim=1).values

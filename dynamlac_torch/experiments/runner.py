@@ -47,6 +47,8 @@ class RunConfig:
         planning_steps: P for the Dyna algorithms (None: the preset's 64); None for SAC/MLAC.
         overrides: learner-parameter overrides, e.g. ``{"critic_memory": 250, "critic_k": 5}``.
         rise_k: window of the k_in_a_row rule.
+        stop_when_converged: stop once every learner met both rules (SPEC.md §13.5); rise
+            times are unaffected, later curve values are absent.
     """
 
     algorithm: str
@@ -56,6 +58,7 @@ class RunConfig:
     planning_steps: int | None = None
     overrides: dict[str, Any] = field(default_factory=dict)
     rise_k: int = 3
+    stop_when_converged: bool = False
 
     def __post_init__(self) -> None:
         preset = get_preset(self.algorithm)
@@ -173,7 +176,7 @@ def load_summary(out_dir: str) -> dict | None:
     try:
         with open(path) as f:
             summary = json.load(f)
-        complete = summary.get("episodes_done") == summary["config"]["episodes"]
+        complete = summary["finished"] is True and summary["config"]["episodes"] >= 1
     except (OSError, ValueError, KeyError, TypeError):
         return None
     return summary if complete else None
@@ -218,7 +221,8 @@ def run(config: RunConfig, out_dir: str, *, progress: bool = False,
     trainer: LLRActorCriticTrainer | None = None
     if remaining > 0:
         trainer = make_trainer(config.preset(), B, list(config.seeds), setting=config.setting,
-                               episodes=remaining, progress_bar=progress)
+                               episodes=remaining, progress_bar=progress,
+                               stop_when_converged=config.stop_when_converged)
         if state is not None:
             trainer.learner.load_state_dict(state["learner"])
             if trainer.planner_hook is not None:
@@ -246,7 +250,7 @@ def run(config: RunConfig, out_dir: str, *, progress: bool = False,
     else:
         curves, wall = prev_curves, wall_before
     summary = {"config": config.to_dict(), "episodes_done": int(curves.shape[1]),
-               "wall_time_s": wall}
+               "finished": True, "wall_time_s": wall}
     summary.update(summarize_curves(curves, config))
     if trainer is not None and trainer.planner_hook is not None:
         p = trainer.planner_hook.planner

@@ -1,7 +1,7 @@
 """torchrl Trainer integration: the trainer factory, the Dyna planning hook, greedy evaluation."""
 
 from .dyna import DynaPlanningHook
-from .evaluation import GreedyEvaluationHook, greedy_returns
+from .evaluation import GreedyEvaluationHook, converged_rule, greedy_returns
 from .trainer import (
     SETTINGS,
     LearnerStepper,
@@ -18,6 +18,7 @@ __all__ = [
     "LLRActorCriticTrainer",
     "LearnerStepper",
     "LearnerUpdate",
+    "converged_rule",
     "env_reward_fn",
     "greedy_returns",
     "make_trainer",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import torch
@@ -11,7 +12,21 @@ from torchrl.trainers import Trainer, TrainerHookBase
 
 from ..learner import ActorCriticLearner
 
-__all__ = ["GreedyEvaluationHook", "greedy_returns"]
+__all__ = ["GreedyEvaluationHook", "converged_rule", "greedy_returns"]
+
+
+def converged_rule(threshold: float, k: int = 3) -> Callable[[torch.Tensor], bool]:
+    """``stop_when_converged`` (SPEC.md §13.5): every learner met both ``first_above`` and
+    ``k_in_a_row`` — rise times are then final; later curve values are simply absent."""
+
+    def rule(curves: torch.Tensor) -> bool:
+        above = curves >= threshold
+        if not bool(above.any(dim=1).all()) or curves.shape[1] < k:
+            return False
+        windows = above.unfold(1, k, 1).all(dim=-1)      # [B, E − k + 1]
+        return bool(windows.any(dim=1).all())
+
+    return rule
 
 
 @torch.no_grad()
@@ -35,12 +50,17 @@ class GreedyEvaluationHook(TrainerHookBase):
         learner: the learners.
         env: a separate evaluation env with the same action bound (batch B).
         max_steps: evaluation episode length.
+        stop_rule: optional ``rule(curves [B, E]) -> bool``; when it returns True the trainer is
+            asked to stop after this episode (e.g. :func:`converged_rule`).
     """
 
-    def __init__(self, learner: ActorCriticLearner, env: EnvBase, max_steps: int) -> None:
+    def __init__(self, learner: ActorCriticLearner, env: EnvBase, max_steps: int,
+                 stop_rule: Callable[[torch.Tensor], bool] | None = None) -> None:
         self.learner = learner
         self.env = env
         self.max_steps = max_steps
+        self.stop_rule = stop_rule
+        self.trainer: Trainer | None = None
         self._returns: list[torch.Tensor] = []
 
     @property
@@ -59,6 +79,8 @@ class GreedyEvaluationHook(TrainerHookBase):
             return None
         returns = greedy_returns(self.learner, self.env, self.max_steps)
         self._returns.append(returns.to(torch.float64).cpu())
+        if self.stop_rule is not None and self.trainer is not None and self.stop_rule(self.curves):
+            self.trainer.request_stop("stop rule met")
         return {"greedy_return": returns.mean().item(), "episode": len(self._returns)}
 
     def state_dict(self) -> dict[str, Any]:
@@ -69,5 +91,6 @@ class GreedyEvaluationHook(TrainerHookBase):
         self._returns = [curves[:, e].clone() for e in range(curves.shape[1])]
 
     def register(self, trainer: Trainer, name: str = "greedy_evaluation") -> None:
+        self.trainer = trainer
         trainer.register_op("post_steps_log", self)
         trainer.register_module(name, self)

@@ -23,7 +23,7 @@ from .._validation import check_choice, check_int
 from ..envs import PendulumSwingUpEnv
 from ..learner import ActorCriticLearner
 from ..params import AlgorithmPreset, get_preset
-from .evaluation import GreedyEvaluationHook
+from .evaluation import GreedyEvaluationHook, converged_rule
 
 __all__ = ["LearnerStepper", "LearnerUpdate", "LLRActorCriticTrainer", "make_trainer", "SETTINGS"]
 
@@ -91,6 +91,8 @@ class LLRActorCriticTrainer(Trainer):
         eval_env: a separate env for the greedy evaluation (default: a copy of ``env``'s kind).
         max_steps: steps per episode (default: ``env.max_steps``).
         planner_hook: a :class:`~dynamlac_torch.trainers.DynaPlanningHook` (Dyna) or None.
+        stop_rule: ``rule(curves [B, E]) -> bool`` checked after every evaluation; True stops
+            training early (see :func:`~dynamlac_torch.trainers.converged_rule`).
         logger: a torchrl logger (e.g. ``CSVLogger``) or None.
         progress_bar: tqdm progress over frames.
         log_interval: frames between logged values.
@@ -106,6 +108,7 @@ class LLRActorCriticTrainer(Trainer):
         eval_env: EnvBase | None = None,
         max_steps: int | None = None,
         planner_hook=None,
+        stop_rule=None,
         logger=None,
         progress_bar: bool = False,
         log_interval: int = 1,
@@ -144,7 +147,7 @@ class LLRActorCriticTrainer(Trainer):
         self.planner_hook = planner_hook
         if planner_hook is not None:
             planner_hook.register(self)
-        self.evaluator = GreedyEvaluationHook(learner, eval_env, max_steps)
+        self.evaluator = GreedyEvaluationHook(learner, eval_env, max_steps, stop_rule)
         self.evaluator.register(self)
 
     @property
@@ -162,6 +165,7 @@ def make_trainer(
     episodes: int = 100,
     planning_steps: int | None = None,
     env_kwargs: dict | None = None,
+    stop_when_converged: bool = False,
     dtype: torch.dtype = torch.float64,
     device: torch.device | str | None = None,
     **trainer_kwargs,
@@ -176,6 +180,8 @@ def make_trainer(
         episodes: learning episodes.
         planning_steps: P for the Dyna algorithms (default: the preset's, 64).
         env_kwargs: extra :class:`PendulumSwingUpEnv` kwargs.
+        stop_when_converged: stop once every learner met both rise-time rules (threshold of
+            the setting, 3 in a row).
         **trainer_kwargs: passed to :class:`LLRActorCriticTrainer`.
     """
     preset = get_preset(algorithm) if isinstance(algorithm, str) else algorithm
@@ -201,6 +207,9 @@ def make_trainer(
                               observation_low=env.observation_low,
                               observation_high=env.observation_high)
         hook = DynaPlanningHook(planner, preset.planner.planning_steps)
+    if stop_when_converged:
+        # A resumed run's evaluator holds the whole curve, so the rule always sees all of it.
+        trainer_kwargs.setdefault("stop_rule", converged_rule(SETTINGS[setting]["threshold"]))
     return LLRActorCriticTrainer(learner, env, episodes, planner_hook=hook, **trainer_kwargs)
 
 
