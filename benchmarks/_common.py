@@ -19,8 +19,10 @@ def machine() -> str:
                     break
     except OSError:
         pass
-    return (f"{cpu}, {os.cpu_count()} cores, torch {torch.__version__}, "
-            f"{torch.get_num_threads()} intra-op thread(s), Python {platform.python_version()}")
+    return (
+        f"{cpu}, {os.cpu_count()} cores, torch {torch.__version__}, "
+        f"{torch.get_num_threads()} intra-op thread(s), Python {platform.python_version()}"
+    )
 
 
 def time_per_call(fn, *, min_time: float = 0.3, warmup: int = 3) -> float:
@@ -42,10 +44,16 @@ def time_per_call(fn, *, min_time: float = 0.3, warmup: int = 3) -> float:
 
 def print_table(title: str, header: list[str], rows: list[list], out=None) -> str:
     widths = [max(len(str(h)), *(len(str(r[i])) for r in rows)) for i, h in enumerate(header)]
-    lines = [f"## {title}", "", "| " + " | ".join(h.ljust(w) for h, w in zip(header, widths)) + " |",
-             "|" + "|".join("-" * (w + 2) for w in widths) + "|"]
+    lines = [
+        f"## {title}",
+        "",
+        "| " + " | ".join(h.ljust(w) for h, w in zip(header, widths, strict=False)) + " |",
+        "|" + "|".join("-" * (w + 2) for w in widths) + "|",
+    ]
     for r in rows:
-        lines.append("| " + " | ".join(str(c).ljust(w) for c, w in zip(r, widths)) + " |")
+        lines.append(
+            "| " + " | ".join(str(c).ljust(w) for c, w in zip(r, widths, strict=False)) + " |"
+        )
     text = "\n".join(lines) + "\n"
     print(text, flush=True)
     return text

@@ -20,8 +20,10 @@ from _common import machine, print_table, time_per_call  # noqa: E402
 
 from dynamlac_torch import LLR  # noqa: E402
 
-SIZES = {"critic": dict(capacity=2000, in_dim=2, out_dim=1, k=20, weighting="uniform"),
-         "model": dict(capacity=100, in_dim=3, out_dim=2, k=10, weighting="gaussian")}
+SIZES = {
+    "critic": dict(capacity=2000, in_dim=2, out_dim=1, k=20, weighting="uniform"),
+    "model": dict(capacity=100, in_dim=3, out_dim=2, k=10, weighting="gaussian"),
+}
 
 
 def full_memory(B: int, size: dict, dtype, seed: int = 0) -> LLR:
@@ -39,8 +41,11 @@ def bench(B: int, name: str, dtype, loop: bool) -> tuple[float, float]:
     size = SIZES[name]
     n, l = size["in_dim"], size["out_dim"]
     g = torch.Generator().manual_seed(1)
-    mems = [full_memory(1, size, dtype, seed=i) for i in range(B)] if loop else [
-        full_memory(B, size, dtype)]
+    mems = (
+        [full_memory(1, size, dtype, seed=i) for i in range(B)]
+        if loop
+        else [full_memory(B, size, dtype)]
+    )
     bs = 1 if loop else B
     x = (torch.rand(bs, n, generator=g, dtype=torch.float64) * 20 - 10).to(dtype)
     y = torch.randn(bs, l, generator=g, dtype=torch.float64).to(dtype)
@@ -57,7 +62,9 @@ def bench(B: int, name: str, dtype, loop: bool) -> tuple[float, float]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--batch", type=int, nargs="+", default=[1, 32, 256])
     ap.add_argument("--out", default=None, help="also write the table (markdown) here")
     args = ap.parse_args()
@@ -68,12 +75,34 @@ def main() -> None:
             for B in args.batch:
                 qb, ib = bench(B, name, dtype, loop=False)
                 ql, il = bench(B, name, dtype, loop=True)
-                rows.append([name, str(dtype).replace("torch.", ""), B, f"{qb:.1f}", f"{ql:.1f}",
-                             f"{ql / qb:.1f}x", f"{ib:.1f}", f"{il:.1f}", f"{il / ib:.1f}x"])
+                rows.append(
+                    [
+                        name,
+                        str(dtype).replace("torch.", ""),
+                        B,
+                        f"{qb:.1f}",
+                        f"{ql:.1f}",
+                        f"{ql / qb:.1f}x",
+                        f"{ib:.1f}",
+                        f"{il:.1f}",
+                        f"{il / ib:.1f}x",
+                    ]
+                )
     text = print_table(
         f"LLR µs per learner ({machine()})",
-        ["memory", "dtype", "B", "query batched", "query loop", "speed-up", "insert batched",
-         "insert loop", "speed-up"], rows)
+        [
+            "memory",
+            "dtype",
+            "B",
+            "query batched",
+            "query loop",
+            "speed-up",
+            "insert batched",
+            "insert loop",
+            "speed-up",
+        ],
+        rows,
+    )
     if args.out:
         with open(args.out + ".tmp", "w") as f:
             f.write(text)

@@ -27,14 +27,18 @@ def planner_for(algo: str, seeds: list[int]):
     tr.train()
     learner = tr.learner
     g = torch.Generator().manual_seed(seeds[0])
-    for mem in (learner.actor.llr, learner.critic.llr):   # steady state: full memories
+    for mem in (learner.actor.llr, learner.critic.llr):  # steady state: full memories
         N = mem.capacity
         c = int(mem.count.min())
         extra = N - c
         scale = torch.tensor([10.0, 6.0], dtype=torch.float64)
-        mem.inputs[:, c:] = (torch.rand(B, extra, 2, generator=g, dtype=torch.float64) * 2 - 1) * scale
+        mem.inputs[:, c:] = (
+            torch.rand(B, extra, 2, generator=g, dtype=torch.float64) * 2 - 1
+        ) * scale
         lo, hi = (-1.5, 1.5) if mem is learner.actor.llr else (-3000.0, 0.0)
-        mem.outputs[:, c:] = lo + (hi - lo) * torch.rand(B, extra, 1, generator=g, dtype=torch.float64)
+        mem.outputs[:, c:] = lo + (hi - lo) * torch.rand(
+            B, extra, 1, generator=g, dtype=torch.float64
+        )
         mem.relevance[:, c:] = torch.rand(B, extra, generator=g, dtype=torch.float64)
         mem.count.fill_(N)
     return tr.planner_hook.planner
@@ -49,7 +53,9 @@ def bench(algo: str, B: int) -> tuple[float, float]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--batch", type=int, nargs="+", default=[1, 32, 256])
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
@@ -59,8 +65,11 @@ def main() -> None:
         for B in args.batch:
             tb, tl = bench(algo, B)
             rows.append([algo, B, f"{tb:.1f}", f"{tl:.1f}", f"{tl / tb:.1f}x"])
-    text = print_table(f"Planning update, µs per learner ({machine()})",
-                       ["algorithm", "B", "batched", "loop of B=1", "speed-up"], rows)
+    text = print_table(
+        f"Planning update, µs per learner ({machine()})",
+        ["algorithm", "B", "batched", "loop of B=1", "speed-up"],
+        rows,
+    )
     if args.out:
         with open(args.out + ".tmp", "w") as f:
             f.write(text)

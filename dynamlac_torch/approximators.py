@@ -47,9 +47,16 @@ class Actor(nn.Module):
         self.u_max = float(u_max)
         self.insert_rule = params.actor_insert
         self.llr = LLR(
-            batch_size, params.actor_memory, state_dim, action_dim, params.actor_k,
-            ridge=params.ridge, smoothing=params.smoothing,
-            min_samples_factor=params.min_samples_factor, dtype=dtype, device=device,
+            batch_size,
+            params.actor_memory,
+            state_dim,
+            action_dim,
+            params.actor_k,
+            ridge=params.ridge,
+            smoothing=params.smoothing,
+            min_samples_factor=params.min_samples_factor,
+            dtype=dtype,
+            device=device,
         )
 
     def query(self, s_n: torch.Tensor) -> tuple[torch.Tensor, LLRQuery]:
@@ -104,7 +111,7 @@ class Actor(nn.Module):
             valid = torch.cat([valid, (pos >= 0)[:, None]], dim=1)
         else:
             idx = query.indices
-        self.llr.add_to(idx, delta, lo, hi, valid)
+        self.llr.add_to(idx, delta, lo, hi, valid, validate=False)
         return pos
 
 
@@ -128,9 +135,16 @@ class Critic(nn.Module):
         super().__init__()
         self.low, self.high = (float(b) for b in params.critic_bounds)
         self.llr = LLR(
-            batch_size, params.critic_memory, state_dim, 1, params.critic_k,
-            ridge=params.ridge, smoothing=params.smoothing,
-            min_samples_factor=params.min_samples_factor, dtype=dtype, device=device,
+            batch_size,
+            params.critic_memory,
+            state_dim,
+            1,
+            params.critic_k,
+            ridge=params.ridge,
+            smoothing=params.smoothing,
+            min_samples_factor=params.min_samples_factor,
+            dtype=dtype,
+            device=device,
         )
         self.register_buffer(
             "traces", torch.zeros(batch_size, params.critic_memory, dtype=dtype, device=device)
@@ -163,7 +177,8 @@ class ModelPrediction:
     """Answer of :meth:`ProcessModel.query` at (s_n, u) for B learners.
 
     Attributes:
-        next_state: [B, n] predicted absolute next normalised state, angle re-wrapped to [−Π/2, Π/2].
+        next_state: [B, n] predicted absolute next normalised state, angle re-wrapped
+            to [−Π/2, Π/2].
         slopes: [B, n, n+1] ∂ŝ'/∂(s_n, u); the last column is ∂ŝ'/∂u.
         variance: [B, n] residual variance of the local fit (+inf when the model cannot answer).
         mean_distance: [B] mean distance to the neighbours (+inf when it cannot answer).
@@ -205,18 +220,27 @@ class ProcessModel(nn.Module):
         self.cross_limit = params.cross_limit
         self.margin = params.seam_margin
         self.llr = LLR(
-            batch_size, params.model_memory, state_dim + action_dim, state_dim, params.model_k,
-            ridge=params.ridge, weighting="gaussian", smoothing=params.smoothing,
+            batch_size,
+            params.model_memory,
+            state_dim + action_dim,
+            state_dim,
+            params.model_k,
+            ridge=params.ridge,
+            weighting="gaussian",
+            smoothing=params.smoothing,
             bandwidth_offset=params.model_bandwidth_offset,
-            min_samples_factor=params.min_samples_factor, dtype=dtype, device=device,
+            min_samples_factor=params.min_samples_factor,
+            dtype=dtype,
+            device=device,
         )
         e = torch.zeros(state_dim, dtype=dtype, device=device)
         if angle_index is not None:
             e[angle_index] = 1.0
         self.register_buffer("_e_theta", e, persistent=False)
 
-    def query(self, s_n: torch.Tensor, u: torch.Tensor, *, diagnostics: bool = True
-              ) -> ModelPrediction:
+    def query(
+        self, s_n: torch.Tensor, u: torch.Tensor, *, diagnostics: bool = True
+    ) -> ModelPrediction:
         """Predict ŝ'_n [B, n] at s_n [B, n], u [B, 1]; differentiable in u (and s_n)."""
         q = self.llr.query(torch.cat([s_n, u], dim=-1), diagnostics=diagnostics, validate=False)
         nxt = q.value
@@ -253,8 +277,8 @@ class ProcessModel(nn.Module):
         e = self._e_theta * self.period
         i = self.angle_index
         jump = s_next_n[:, i] - s_n[:, i]
-        fwd = (jump < -self.cross_limit)[:, None]   # wrapped forward through +10 → −10
-        bwd = (jump > self.cross_limit)[:, None]    # wrapped backward through −10 → +10
+        fwd = (jump < -self.cross_limit)[:, None]  # wrapped forward through +10 → −10
+        bwd = (jump > self.cross_limit)[:, None]  # wrapped backward through −10 → +10
         zero = torch.zeros_like(s_n)
         x1 = s_n + torch.where(bwd, e, zero)
         y1 = s_next_n + torch.where(fwd, e, zero)
@@ -266,5 +290,6 @@ class ProcessModel(nn.Module):
             low = x[:, i] < -self.half + self.margin
             high = x[:, i] > self.half - self.margin
             shift = torch.where(low[:, None], e, torch.where(high[:, None], -e, zero))
-            self.llr.insert(torch.cat([x + shift, u], -1), y + shift, m & (low | high),
-                            validate=False)
+            self.llr.insert(
+                torch.cat([x + shift, u], -1), y + shift, m & (low | high), validate=False
+            )

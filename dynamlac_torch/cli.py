@@ -44,11 +44,17 @@ def _train(args: argparse.Namespace) -> int:
 
     dyna = args.algo.startswith("dyna")
     if args.updates is not None and not dyna:
-        raise SystemExit(f"dynamlac train: --updates applies to dyna-sac/dyna-mlac, not {args.algo}")
-    config = RunConfig(args.algo, args.setting, args.episodes,
-                       tuple(range(args.seed0, args.seed0 + args.seeds)),
-                       args.updates if dyna else None,
-                       stop_when_converged=args.stop_when_converged)
+        raise SystemExit(
+            f"dynamlac train: --updates applies to dyna-sac/dyna-mlac, not {args.algo}"
+        )
+    config = RunConfig(
+        args.algo,
+        args.setting,
+        args.episodes,
+        tuple(range(args.seed0, args.seed0 + args.seeds)),
+        args.updates if dyna else None,
+        stop_when_converged=args.stop_when_converged,
+    )
     bar = None
     if not args.quiet:
         from tqdm import tqdm
@@ -65,10 +71,18 @@ def _train(args: argparse.Namespace) -> int:
     if bar is not None:
         bar.close()
     st = summary["stats"]
-    print(json.dumps({"out": args.out, "episodes": summary["episodes_done"],
-                      "wall_time_s": round(summary["wall_time_s"], 1),
-                      "first_above": st["first_above"], "k_in_a_row": st["k_in_a_row"]},
-                     indent=2))
+    print(
+        json.dumps(
+            {
+                "out": args.out,
+                "episodes": summary["episodes_done"],
+                "wall_time_s": round(summary["wall_time_s"], 1),
+                "first_above": st["first_above"],
+                "k_in_a_row": st["k_in_a_row"],
+            },
+            indent=2,
+        )
+    )
     return 0
 
 
@@ -77,11 +91,20 @@ def _sweep(args: argparse.Namespace) -> int:
 
     preset = "full" if args.full else "quick"
     seeds = args.seeds if args.seeds is not None else (4 if preset == "quick" else 32)
-    res = run_sweep(args.figure, args.out, preset=preset, seeds=seeds, seed0=args.seed0,
-                    jobs=args.jobs, progress=not args.quiet)
-    print(f"{res['cells']}/{res['expected']} cells finished in {res['wall_time_s']:.0f} s; "
-          f"wrote {args.out}/rise_times.csv, {args.out}/report.md" +
-          "".join(f", {f}" for f in res["figures"]))
+    res = run_sweep(
+        args.figure,
+        args.out,
+        preset=preset,
+        seeds=seeds,
+        seed0=args.seed0,
+        jobs=args.jobs,
+        progress=not args.quiet,
+    )
+    print(
+        f"{res['cells']}/{res['expected']} cells finished in {res['wall_time_s']:.0f} s; "
+        f"wrote {args.out}/rise_times.csv, {args.out}/report.md"
+        + "".join(f", {f}" for f in res["figures"])
+    )
     with open(f"{args.out}/report.md") as f:
         print(f.read())
     return 0
@@ -120,7 +143,7 @@ def _demo(args: argparse.Namespace) -> int:
     td = env.rollout(env.max_steps, policy=lambda td: td.set("action", volts.clone()))
     returns = td["next", "reward"].sum(dim=(1, 2))
     print(f"{'constant voltage [V]':>22} | {'return over 100 steps':>22}")
-    for u, r in zip(volts[:, 0].tolist(), returns.tolist()):
+    for u, r in zip(volts[:, 0].tolist(), returns.tolist(), strict=False):
         print(f"{u:22.2f} | {r:22.1f}")
     return 0
 
@@ -129,55 +152,86 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="dynamlac",
         description="Dyna-MLAC: LLR actor-critic learners (SAC, MLAC, Dyna-SAC, Dyna-MLAC) on "
-                    "the DC-motor pendulum swing-up, many seeds as one batch.",
+        "the DC-motor pendulum swing-up, many seeds as one batch.",
     )
     sub = parser.add_subparsers(dest="command", required=True)
 
-    tr = sub.add_parser("train", help="train B learners of one algorithm; resumable",
-                        description="Train one algorithm for S seeds as one batch. Writes "
-                                    "DIR/curves.csv, DIR/summary.json and DIR/checkpoint.pt; "
-                                    "rerunning the same command on DIR resumes.")
-    tr.add_argument("--algo", required=True, choices=ALGOS,
-                    help="sac (standard actor-critic), mlac, dyna-sac or dyna-mlac")
-    tr.add_argument("--setting", default="hard", choices=("hard", "normal"),
-                    help="hard: ±1.5 V, threshold −1700 (Fig. 2a); normal: ±3 V, −1000 (Fig. 2b)")
-    tr.add_argument("--updates", type=_positive_int, default=None,
-                    help="planning updates per control step P (Dyna only; default 64)")
+    tr = sub.add_parser(
+        "train",
+        help="train B learners of one algorithm; resumable",
+        description="Train one algorithm for S seeds as one batch. Writes "
+        "DIR/curves.csv, DIR/summary.json and DIR/checkpoint.pt; "
+        "rerunning the same command on DIR resumes.",
+    )
+    tr.add_argument(
+        "--algo",
+        required=True,
+        choices=ALGOS,
+        help="sac (standard actor-critic), mlac, dyna-sac or dyna-mlac",
+    )
+    tr.add_argument(
+        "--setting",
+        default="hard",
+        choices=("hard", "normal"),
+        help="hard: ±1.5 V, threshold −1700 (Fig. 2a); normal: ±3 V, −1000 (Fig. 2b)",
+    )
+    tr.add_argument(
+        "--updates",
+        type=_positive_int,
+        default=None,
+        help="planning updates per control step P (Dyna only; default 64)",
+    )
     tr.add_argument("--seeds", type=_positive_int, default=8, help="number of learners (seeds)")
-    tr.add_argument("--seed0", type=_nonnegative_int, default=0,
-                    help="first seed; learner i gets seed0 + i")
+    tr.add_argument(
+        "--seed0", type=_nonnegative_int, default=0, help="first seed; learner i gets seed0 + i"
+    )
     tr.add_argument("--episodes", type=_positive_int, default=100, help="learning episodes")
     tr.add_argument("--out", required=True, help="output directory")
-    tr.add_argument("--stop-when-converged", action="store_true",
-                    help="stop once every learner met both rise-time rules")
+    tr.add_argument(
+        "--stop-when-converged",
+        action="store_true",
+        help="stop once every learner met both rise-time rules",
+    )
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
     tr.set_defaults(func=_train)
 
-    sw = sub.add_parser("sweep", help="run every cell of a paper figure",
-                        description="Run the cells of Fig. 2a (hard), Fig. 2b (normal) or Fig. 3 "
-                                    "(memory sizes), one batched process per cell in a pool of "
-                                    "J workers; finished cells are skipped.")
+    sw = sub.add_parser(
+        "sweep",
+        help="run every cell of a paper figure",
+        description="Run the cells of Fig. 2a (hard), Fig. 2b (normal) or Fig. 3 "
+        "(memory sizes), one batched process per cell in a pool of "
+        "J workers; finished cells are skipped.",
+    )
     sw.add_argument("figure", choices=("fig2a", "fig2b", "fig3"))
     g = sw.add_mutually_exclusive_group()
     g.add_argument("--quick", action="store_true", help="few cells, short budgets (default)")
     g.add_argument("--full", action="store_true", help="the paper's grid and budgets")
-    sw.add_argument("--seeds", type=_positive_int, default=None,
-                    help="learners per cell (default 4 quick, 32 full)")
+    sw.add_argument(
+        "--seeds",
+        type=_positive_int,
+        default=None,
+        help="learners per cell (default 4 quick, 32 full)",
+    )
     sw.add_argument("--seed0", type=_nonnegative_int, default=0, help="first seed")
     sw.add_argument("--jobs", type=_positive_int, default=2, help="worker processes")
     sw.add_argument("--out", required=True, help="output directory")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(func=_sweep)
 
-    for name, func, text in (("plot", _plot, "rebuild the figures of a sweep directory"),
-                             ("report", _report, "rebuild and print report.md of a sweep")):
+    for name, func, text in (
+        ("plot", _plot, "rebuild the figures of a sweep directory"),
+        ("report", _report, "rebuild and print report.md of a sweep"),
+    ):
         p = sub.add_parser(name, help=text, description=text)
         p.add_argument("dir", help="sweep output directory")
         p.set_defaults(func=func)
 
-    sh = sub.add_parser("show", help="heat maps of V and π with the greedy trajectory, and a GIF",
-                        description="For a `dynamlac train` directory: value_policy.png and "
-                                    "swingup.gif of one learner.")
+    sh = sub.add_parser(
+        "show",
+        help="heat maps of V and π with the greedy trajectory, and a GIF",
+        description="For a `dynamlac train` directory: value_policy.png and "
+        "swingup.gif of one learner.",
+    )
     sh.add_argument("dir", help="train output directory")
     sh.add_argument("--learner", type=_nonnegative_int, default=0, help="which learner")
     sh.set_defaults(func=_show)

@@ -16,8 +16,8 @@ from collections.abc import Sequence
 
 import torch
 from tensordict.nn import TensorDictModule
-from torchrl.data import Bounded, Composite, Unbounded
 from torch import nn
+from torchrl.data import Bounded, Composite, Unbounded
 
 from ._validation import check_choice, check_int, check_positive, check_tensor
 from .approximators import Actor, Critic, ProcessModel
@@ -73,7 +73,9 @@ class ActorCriticLearner(nn.Module):
             raise ValueError("seeds is required: one integer seed per learner")
         seeds = [int(s) for s in seeds]
         if len(seeds) != num_learners:
-            raise ValueError(f"seeds must have num_learners={num_learners} entries, got {len(seeds)}")
+            raise ValueError(
+                f"seeds must have num_learners={num_learners} entries, got {len(seeds)}"
+            )
         self.seeds = seeds
         self.u_max = check_positive("u_max", u_max)
         if len(self.params.state_scale) != state_dim:
@@ -90,12 +92,15 @@ class ActorCriticLearner(nn.Module):
         self.actor = Actor(B, u_max, p, state_dim=state_dim, dtype=dtype, device=device)
         self.critic = Critic(B, p, state_dim=state_dim, dtype=dtype, device=device)
         self.model = (
-            ProcessModel(B, p, state_dim=state_dim, angle_index=angle_index, dtype=dtype,
-                         device=device)
-            if self.use_model else None
+            ProcessModel(
+                B, p, state_dim=state_dim, angle_index=angle_index, dtype=dtype, device=device
+            )
+            if self.use_model
+            else None
         )
         self.register_buffer(
-            "state_scale", torch.tensor(p.state_scale, dtype=dtype, device=device),
+            "state_scale",
+            torch.tensor(p.state_scale, dtype=dtype, device=device),
             persistent=False,
         )
         self.act_noise = NoiseStream(seeds, ACT_STREAM, dtype=dtype, device=device)
@@ -118,8 +123,9 @@ class ActorCriticLearner(nn.Module):
         return s_n * self.state_scale
 
     def _check_obs(self, name: str, obs: torch.Tensor) -> None:
-        check_tensor(name, obs, shape=(self.num_learners, self.state_scale.numel()),
-                     dtype=self.dtype)
+        check_tensor(
+            name, obs, shape=(self.num_learners, self.state_scale.numel()), dtype=self.dtype
+        )
 
     @torch.no_grad()
     def greedy(self, obs: torch.Tensor) -> torch.Tensor:
@@ -148,21 +154,25 @@ class ActorCriticLearner(nn.Module):
         instead of calling it once at construction (which would consume a noise draw).
         """
         module = TensorDictModule(
-            _Method(self, "act"), in_keys=["observation"],
+            _Method(self, "act"),
+            in_keys=["observation"],
             out_keys=["action", "action_mean", "exploration_noise"],
         )
         B, dev = self.num_learners, self.state_scale.device
         bounded = Bounded(-self.u_max, self.u_max, (B, 1), dtype=self.dtype, device=dev)
         module.spec = Composite(
-            action=bounded, action_mean=bounded.clone(),
-            exploration_noise=Unbounded((B, 1), dtype=self.dtype, device=dev), shape=(B,),
+            action=bounded,
+            action_mean=bounded.clone(),
+            exploration_noise=Unbounded((B, 1), dtype=self.dtype, device=dev),
+            shape=(B,),
         )
         return module
 
     def greedy_module(self) -> TensorDictModule:
         """The greedy policy π(s) as a TensorDictModule (``observation`` → ``action``)."""
-        return TensorDictModule(_Method(self, "greedy"), in_keys=["observation"],
-                                out_keys=["action"])
+        return TensorDictModule(
+            _Method(self, "greedy"), in_keys=["observation"], out_keys=["action"]
+        )
 
     # -- learning -------------------------------------------------------------------------------
     @torch.no_grad()
@@ -210,32 +220,57 @@ class ActorCriticLearner(nn.Module):
         _, actor_q = self.actor.query(s)
         if self.rule == "sac":
             crit_q, v_next = critic_values(self.critic, s, s2)
-            delta = critic_td_update(self.critic, s, reward, v_next, alpha=p.critic_lr,
-                                     gamma=p.gamma, lambda_=p.lambda_, query=crit_q)
-            step = sac_actor_update(self.actor, s, action, noise, delta, p.actor_lr,
-                                    query=actor_q)
+            delta = critic_td_update(
+                self.critic,
+                s,
+                reward,
+                v_next,
+                alpha=p.critic_lr,
+                gamma=p.gamma,
+                lambda_=p.lambda_,
+                query=crit_q,
+            )
+            step = sac_actor_update(self.actor, s, action, noise, delta, p.actor_lr, query=actor_q)
             if self.model is not None:
                 # Dyna-SAC: the reference wrote nothing for its fake last transition.
                 self.model.write(s, action, s2, mask=~ref_end)
         else:
             # Model queried before this transition is written, the critic at ŝ' before this
             # step's critic update; one kNN call answers the critic at ŝ', s and s'.
-            grad = mlac_gradient(self.model, self.critic, s, action,
-                                 extra_critic_queries=torch.stack([s, s2], dim=1))
+            grad = mlac_gradient(
+                self.model, self.critic, s, action, extra_critic_queries=torch.stack([s, s2], dim=1)
+            )
             step = mlac_actor_update(
-                self.actor, self.model, self.critic, s, action, p.actor_lr,
-                variant=p.mlac_variant, gamma=p.gamma, saturation=p.grondman_saturation,
-                gradient=grad, query=actor_q,
+                self.actor,
+                self.model,
+                self.critic,
+                s,
+                action,
+                p.actor_lr,
+                variant=p.mlac_variant,
+                gamma=p.gamma,
+                saturation=p.grondman_saturation,
+                gradient=grad,
+                query=actor_q,
             )
             self.model.write(s, action, s2)
             crit_q = grad.critic_query.select(1)
             v_next = grad.critic_query.value[:, 2]
-            delta = critic_td_update(self.critic, s, reward, v_next, alpha=p.critic_lr,
-                                     gamma=p.gamma, lambda_=p.lambda_, query=crit_q)
+            delta = critic_td_update(
+                self.critic,
+                s,
+                reward,
+                v_next,
+                alpha=p.critic_lr,
+                gamma=p.gamma,
+                lambda_=p.lambda_,
+                query=crit_q,
+            )
         # Episode end: the next transition opens a new episode with fresh traces.
         self.critic.reset_traces(done)
-        self.episode_step = torch.where(done, torch.zeros_like(self.episode_step),
-                                        self.episode_step + 1)
+        self.episode_step = torch.where(
+            done, torch.zeros_like(self.episode_step), self.episode_step + 1
+        )
         return {"td_error": delta, "actor_step": step}
 
     # -- checkpointing of the non-tensor state ---------------------------------------------------

@@ -70,9 +70,16 @@ class LLRQuery:
             return None if t is None else t[:, m]
 
         return LLRQuery(
-            pick(self.value), pick(self.slopes), pick(self.bias), pick(self.indices),
-            pick(self.valid), pick(self.distances), self.k_eff, pick(self.variance),
-            pick(self.mean_distance), pick(self.beta),
+            pick(self.value),
+            pick(self.slopes),
+            pick(self.bias),
+            pick(self.indices),
+            pick(self.valid),
+            pick(self.distances),
+            self.k_eff,
+            pick(self.variance),
+            pick(self.mean_distance),
+            pick(self.beta),
         )
 
 
@@ -126,7 +133,9 @@ class LLR(nn.Module):
         self.in_dim = check_int("in_dim", in_dim, 1)
         self.out_dim = check_int("out_dim", out_dim, 1)
         if capacity < 2:
-            raise ValueError(f"capacity must be >= 2 so that k in [2, capacity] exists, got {capacity}")
+            raise ValueError(
+                f"capacity must be >= 2 so that k in [2, capacity] exists, got {capacity}"
+            )
         self.k = check_int("k", k, 2, capacity)
         self.ridge = check_nonnegative("ridge", ridge)
         self.weighting = check_choice("weighting", weighting, WEIGHTINGS)
@@ -220,14 +229,14 @@ class LLR(nn.Module):
             valid = valid & mask[:, None]
         else:
             mask = torch.ones(B, dtype=torch.bool, device=x.device)
-        k_eff = valid.sum(-1)                                   # [B]
-        xk = _gather_rows(self.inputs, idx)                     # [B, k, n]
+        k_eff = valid.sum(-1)  # [B]
+        xk = _gather_rows(self.inputs, idx)  # [B, k, n]
         # Pairwise distances inside K: relevances and the Gaussian smoothing bandwidths.
         dkk = torch.cdist(xk, xk, compute_mode="donot_use_mm_for_euclid_dist")  # [B, k, k]
         self._smooth(x, xk, idx, valid, dkk, neighbours)
         # EVENLY relevance (SPEC.md §5.5 step 3): mean distance to the members of K.
         denom = k_eff.clamp(min=1).to(self.dtype)
-        rel_k = (dkk * valid[:, None, :]).sum(-1) / denom[:, None]          # [B, k]
+        rel_k = (dkk * valid[:, None, :]).sum(-1) / denom[:, None]  # [B, k]
         _scatter_rows(self.relevance.unsqueeze(-1), idx, valid, rel_k.unsqueeze(-1))
         rel_new = torch.where(valid, dist, torch.zeros_like(dist)).sum(-1) / denom  # [B]
         # Slot (step 4): append while not full, else evict the lowest-index most crowded row
@@ -254,6 +263,8 @@ class LLR(nn.Module):
         low: float,
         high: float,
         valid: torch.Tensor | None = None,
+        *,
+        validate: bool = True,
     ) -> None:
         """Set update (SPEC.md §5.6): y_p ← clamp(y_p + Δ, low, high) once per distinct p.
 
@@ -262,13 +273,25 @@ class LLR(nn.Module):
             delta: [B, ℓ] (or [B] for ℓ = 1) increment per learner.
             low, high: clamp bounds of the updated rows.
             valid: [B, m] bool, which entries take part (default: ``indices >= 0``).
+            validate: check the arguments (internal callers skip it).
         """
+        if delta.dim() == 1:
+            delta = delta[:, None]
+        if validate:
+            B = self.batch_size
+            if not isinstance(indices, torch.Tensor) or indices.dtype != torch.int64:
+                raise TypeError("indices must be an int64 tensor [B, m]")
+            check_tensor("indices", indices, shape=(B, None))
+            if bool((indices >= self.capacity).any()):
+                raise ValueError(f"indices must lie in [-1, {self.capacity - 1}] (−1 = none)")
+            check_tensor("delta", delta, shape=(B, self.out_dim), dtype=self.dtype)
+            _check_bounds(low, high)
+            if valid is not None:
+                check_tensor("valid", valid, shape=tuple(indices.shape), dtype=torch.bool)
         if valid is None:
             valid = indices >= 0
         else:
             valid = valid & (indices >= 0)
-        if delta.dim() == 1:
-            delta = delta[:, None]
         old = _gather_rows(self.outputs, indices.clamp(min=0))
         new = (old + delta[:, None, :]).clamp(low, high)
         # A row listed twice gathers the same old value and so writes the same new one: the set
@@ -276,7 +299,9 @@ class LLR(nn.Module):
         _scatter_rows(self.outputs, indices.clamp(min=0), valid, new)
 
     @torch.no_grad()
-    def add_all(self, delta: torch.Tensor, low: float, high: float) -> None:
+    def add_all(
+        self, delta: torch.Tensor, low: float, high: float, *, validate: bool = True
+    ) -> None:
         """Full-memory update (SPEC.md §5.6): y_i ← clamp(y_i + Δ_i, low, high) for all N rows.
 
         Args:
@@ -284,6 +309,13 @@ class LLR(nn.Module):
         """
         if delta.dim() == 2:
             delta = delta.unsqueeze(-1)
+        if validate:
+            check_tensor(
+                "delta", delta, shape=(self.batch_size, self.capacity, None), dtype=self.dtype
+            )
+            if delta.shape[-1] not in (1, self.out_dim):
+                raise ValueError(f"delta must have shape [B, N] or [B, N, {self.out_dim}]")
+            _check_bounds(low, high)
         torch.clamp(self.outputs + delta, low, high, out=self.outputs)
 
     @torch.no_grad()
@@ -328,7 +360,8 @@ class LLR(nn.Module):
         if t is None:
             if name == "valid":
                 t = torch.ones(1, 1, self.k, dtype=torch.bool, device=device).expand(
-                    self.batch_size, M, self.k)
+                    self.batch_size, M, self.k
+                )
             else:
                 t = torch.full((self.batch_size,), self.k, dtype=torch.int64, device=device)
             self._consts[key] = t
@@ -336,18 +369,22 @@ class LLR(nn.Module):
 
     def _search(self, q: torch.Tensor):
         """kNN over the filled rows. q: [B, M, n] detached → (dist, idx, valid) each [B, M, k]."""
-        B, N, k = self.batch_size, self.capacity, self.k
+        _B, N, k = self.batch_size, self.capacity, self.k
         d = torch.cdist(q, self.inputs, compute_mode="donot_use_mm_for_euclid_dist")  # [B, M, N]
         if self._is_ready():
             dist, idx = d.topk(k, dim=-1, largest=False, sorted=True)
-            return dist, idx, self._const("valid", q.shape[1], q.device), self._const(
-                "k_eff", 0, q.device)
-        filled = torch.arange(N, device=q.device)[None, :] < self.count[:, None]      # [B, N]
+            return (
+                dist,
+                idx,
+                self._const("valid", q.shape[1], q.device),
+                self._const("k_eff", 0, q.device),
+            )
+        filled = torch.arange(N, device=q.device)[None, :] < self.count[:, None]  # [B, N]
         d = d.masked_fill(~filled[:, None, :], math.inf)
         dist, idx = d.topk(k, dim=-1, largest=False, sorted=True)
         answers = self.count > self.min_samples
         k_eff = torch.where(answers, self.count.clamp(max=k), torch.zeros_like(self.count))
-        valid = torch.arange(k, device=q.device)[None, :] < k_eff[:, None]            # [B, k]
+        valid = torch.arange(k, device=q.device)[None, :] < k_eff[:, None]  # [B, k]
         valid = valid[:, None, :].expand(-1, q.shape[1], -1)
         dist = dist.masked_fill(~valid, math.inf)
         return dist, idx, valid, k_eff
@@ -361,10 +398,10 @@ class LLR(nn.Module):
         return torch.exp(-0.5 * (d / h) ** 2) * valid
 
     def _fit(self, xk: torch.Tensor, yk: torch.Tensor, w: torch.Tensor):
-        """Weighted ridge fit. xk [..., k, n], yk [..., k, ℓ], w [..., k] → (β [..., n+1, ℓ], A_w)."""
+        """Weighted ridge fit. xk [..., k, n], yk [..., k, ℓ], w [..., k] → (β, A_w, B_w)."""
         ones = torch.ones_like(xk[..., :1])
-        a = torch.cat([xk, ones], dim=-1)                                     # [..., k, n+1]
-        b = yk                                                                # [..., k, ℓ]
+        a = torch.cat([xk, ones], dim=-1)  # [..., k, n+1]
+        b = yk  # [..., k, ℓ]
         if w is not None:  # None: unit weights on every slot
             a = a * w[..., None]
             b = b * w[..., None]
@@ -372,7 +409,7 @@ class LLR(nn.Module):
         eye = torch.eye(p, dtype=self.dtype, device=xk.device) * math.sqrt(self.ridge)
         a_aug = torch.cat([a, eye.expand(*a.shape[:-2], p, p)], dim=-2)
         b_aug = torch.cat([b, b.new_zeros(*b.shape[:-2], p, b.shape[-1])], dim=-2)
-        beta = torch.linalg.lstsq(a_aug, b_aug, driver="gels").solution      # [..., n+1, ℓ]
+        beta = torch.linalg.lstsq(a_aug, b_aug, driver="gels").solution  # [..., n+1, ℓ]
         return beta, a, b
 
     def _query(self, q: torch.Tensor, *, diagnostics: bool) -> LLRQuery:
@@ -380,11 +417,11 @@ class LLR(nn.Module):
         with torch.no_grad():
             qd = q.detach()
             dist, idx, valid, k_eff = self._search(qd)
-            xk = _gather_rows(self.inputs, idx)                               # [B, M, k, n]
-            yk = _gather_rows(self.outputs, idx)                              # [B, M, k, ℓ]
+            xk = _gather_rows(self.inputs, idx)  # [B, M, k, n]
+            yk = _gather_rows(self.outputs, idx)  # [B, M, k, ℓ]
             w = self._weights(dist, valid)
             beta, a, b = self._fit(xk, yk, w)
-            slopes = beta[..., :n, :].transpose(-1, -2)                       # [B, M, ℓ, n]
+            slopes = beta[..., :n, :].transpose(-1, -2)  # [B, M, ℓ, n]
             bias = beta[..., n, :]
         # Only this product sees the live query: ∂value/∂q = slopes exactly (SPEC.md §5.3).
         value = (q.unsqueeze(-2) @ beta[..., :n, :]).squeeze(-2) + bias
@@ -392,20 +429,21 @@ class LLR(nn.Module):
         if diagnostics:
             with torch.no_grad():
                 variance, mean_distance = self._diagnostics(a, b, w, beta, dist, valid, k_eff)
-        return LLRQuery(value, slopes, bias, idx, valid, dist, k_eff, variance, mean_distance,
-                        beta)
+        return LLRQuery(value, slopes, bias, idx, valid, dist, k_eff, variance, mean_distance, beta)
 
     def _diagnostics(self, a, b, w, beta, dist, valid, k_eff):
         """Residual variance [B, M, ℓ] and mean neighbour distance [B, M] (SPEC.md §5.4)."""
-        resid = a @ beta - b                                                  # [B, M, k, ℓ]
+        resid = a @ beta - b  # [B, M, k, ℓ]
         rss = (resid**2).sum(-2)
         w2 = valid.to(self.dtype) if w is None else w**2
         n_eff = w2.sum(-1)
         p = self.in_dim + 1
-        gram = a.transpose(-1, -2) @ a + self.ridge * torch.eye(p, dtype=self.dtype, device=a.device)
+        gram = a.transpose(-1, -2) @ a + self.ridge * torch.eye(
+            p, dtype=self.dtype, device=a.device
+        )
         # p_eff = Σ_i w_i²·a_{w,i}ᵀ M⁻¹ a_{w,i}: the weighted hat-matrix trace.
-        minv_at = torch.linalg.solve(gram, a.transpose(-1, -2))               # [B, M, p, k]
-        quad = (a * minv_at.transpose(-1, -2)).sum(-1)                        # [B, M, k]
+        minv_at = torch.linalg.solve(gram, a.transpose(-1, -2))  # [B, M, p, k]
+        quad = (a * minv_at.transpose(-1, -2)).sum(-1)  # [B, M, k]
         p_eff = (w2 * quad).sum(-1)
         denom = (n_eff - p_eff).unsqueeze(-1)
         var = rss / denom
@@ -424,21 +462,21 @@ class LLR(nn.Module):
         """
         n = self.in_dim
         ones = torch.ones_like(xk[..., :1])
-        xk1 = torch.cat([xk, ones], dim=-1)                                   # [B, k, n+1]
+        xk1 = torch.cat([xk, ones], dim=-1)  # [B, k, n+1]
         if self.smoothing == "simultaneous":
             if self.weighting == "uniform":
                 # All k refits are one fit on K with unit weights, which is exactly the fit of
                 # the query at x that found K: reuse its β (masked-out learners write nothing).
-                new = xk1 @ neighbours.beta                                   # [B, k, ℓ]
+                new = xk1 @ neighbours.beta  # [B, k, ℓ]
             else:
                 # One fit per j ∈ K with weights centred on x_j (bandwidth from K's distances).
                 vv = valid[:, None, :].expand(-1, self.k, -1)
-                w = self._weights(dkk, vv)                                    # [B, k(j), k(i)]
+                w = self._weights(dkk, vv)  # [B, k(j), k(i)]
                 kk = self.k
                 yk = _gather_rows(self.outputs, idx)
                 beta, _, _ = self._fit(
                     xk[:, None].expand(-1, kk, -1, -1), yk[:, None].expand(-1, kk, -1, -1), w
-                )                                                             # [B, k, n+1, ℓ]
+                )  # [B, k, n+1, ℓ]
                 new = (xk1.unsqueeze(-2) @ beta).squeeze(-2)
             _scatter_rows(self.outputs, idx, valid, new)
             return
@@ -448,13 +486,18 @@ class LLR(nn.Module):
         idx_s = idx.gather(1, order)
         valid_s = valid.gather(1, order)
         xk1_s = xk1.gather(1, order[..., None].expand(-1, -1, n + 1))
-        dkk_s = dkk.gather(1, order[..., None].expand(-1, -1, self.k))       # rows j sorted
+        dkk_s = dkk.gather(1, order[..., None].expand(-1, -1, self.k))  # rows j sorted
         for j in range(self.k):
             yk = _gather_rows(self.outputs, idx)
-            w = self._weights(dkk_s[:, j, :], valid)                          # [B, k]
-            beta, _, _ = self._fit(xk, yk, w)                                 # [B, n+1, ℓ]
-            new = (xk1_s[:, j : j + 1, :] @ beta)                             # [B, 1, ℓ]
+            w = self._weights(dkk_s[:, j, :], valid)  # [B, k]
+            beta, _, _ = self._fit(xk, yk, w)  # [B, n+1, ℓ]
+            new = xk1_s[:, j : j + 1, :] @ beta  # [B, 1, ℓ]
             _scatter_rows(self.outputs, idx_s[:, j : j + 1], valid_s[:, j : j + 1], new)
+
+
+def _check_bounds(low: float, high: float) -> None:
+    if not (math.isfinite(low) and math.isfinite(high)) or low > high:
+        raise ValueError(f"low and high must be finite with low <= high, got ({low}, {high})")
 
 
 def _gather_rows(buf: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
@@ -483,8 +526,8 @@ def _scatter_rows(
         ix = idx[..., None].expand(-1, -1, d)
         buf.scatter_(1, ix, torch.where(valid[..., None], values, buf.gather(1, ix)))
         return
-    has = valid.any(dim=1, keepdim=True)                                      # [B, 1]
-    first = valid.to(torch.int8).argmax(dim=1, keepdim=True)                  # [B, 1]
+    has = valid.any(dim=1, keepdim=True)  # [B, 1]
+    first = valid.to(torch.int8).argmax(dim=1, keepdim=True)  # [B, 1]
     idx_f = torch.where(valid, idx, idx.gather(1, first))
     val_first = values.gather(1, first[..., None].expand(-1, -1, d))
     vals = torch.where(valid[..., None], values, val_first)

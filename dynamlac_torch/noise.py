@@ -28,7 +28,7 @@ _MASK64 = (1 << 64) - 1
 
 def splitmix64(seed: int, stream: int, block: int) -> int:
     """Mix (seed, stream, block) into a 63-bit generator seed (SplitMix64 finaliser)."""
-    z = (seed * 0x9E3779B97F4A7C15 + stream * 0xBF58476D1CE4E5B9 + block * 0x94D049BB133111EB)
+    z = seed * 0x9E3779B97F4A7C15 + stream * 0xBF58476D1CE4E5B9 + block * 0x94D049BB133111EB
     z &= _MASK64
     for _ in range(2):
         z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9 & _MASK64

@@ -103,7 +103,9 @@ class LearnerParams:
         check_unit_interval("lambda_", self.lambda_)
         lo, hi = self.critic_bounds
         if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-            raise ValueError(f"critic_bounds must be finite with low < high, got {self.critic_bounds}")
+            raise ValueError(
+                f"critic_bounds must be finite with low < high, got {self.critic_bounds}"
+            )
         check_positive("model_bandwidth_offset", self.model_bandwidth_offset)
         check_positive("angle_period", self.angle_period)
         check_positive("cross_limit", self.cross_limit)

@@ -90,9 +90,10 @@ class DynaPlanner:
         self.state = torch.where(mask[:, None], self.learner.episode_start_state, self.state)
         self.steps = torch.where(mask, torch.zeros_like(self.steps), self.steps)
 
-    def trusted(self, variance: torch.Tensor, mean_distance: torch.Tensor,
-                k_eff: torch.Tensor) -> torch.Tensor:
-        """Trust test (SPEC.md §9.3): variance_d ≤ range_d for all d, mean_distance/k_eff ≤ limit."""
+    def trusted(
+        self, variance: torch.Tensor, mean_distance: torch.Tensor, k_eff: torch.Tensor
+    ) -> torch.Tensor:
+        """Trust test (SPEC.md §9.3): variance_d ≤ range_d ∀d, mean_distance/k_eff ≤ limit."""
         ok_var = (variance <= self.var_limit).all(dim=-1)
         per_k = mean_distance / k_eff.clamp(min=1).to(mean_distance.dtype)
         return ok_var & (per_k <= self.params.trust_mean_distance_limit) & (k_eff > 0)
@@ -117,14 +118,20 @@ class DynaPlanner:
         if active is None:
             active = torch.ones(B, dtype=torch.bool, device=self.state.device)
         s = self.state
-        eps = self.sigma * self.noise.next()[:, None]     # drawn even if the iteration is skipped
+        eps = self.sigma * self.noise.next()[:, None]  # drawn even if the iteration is skipped
         mean, actor_q = learner.actor.query(s)
         a = (mean + eps).clamp(-learner.u_max, learner.u_max)
         if learner.rule == "sac":
             pred = learner.model.query(s, a, diagnostics=True)
         else:
-            grad = mlac_gradient(learner.model, learner.critic, s, a,
-                                 extra_critic_queries=s[:, None], diagnostics=True)
+            grad = mlac_gradient(
+                learner.model,
+                learner.critic,
+                s,
+                a,
+                extra_critic_queries=s[:, None],
+                diagnostics=True,
+            )
             pred = grad.prediction
         s_next = pred.next_state
         ok = self.trusted(pred.variance, pred.mean_distance, pred.k_eff) & active
@@ -132,21 +139,44 @@ class DynaPlanner:
         r = self.reward_fn(learner.denormalize(reward_state), a)
         if learner.rule == "sac":
             crit_q, v_next = critic_values(learner.critic, s, s_next)
-            delta = critic_td_update(learner.critic, s, r, v_next, alpha=self.critic_lr,
-                                     gamma=self.gamma, query=crit_q, mask=ok)
-            sac_actor_update(learner.actor, s, a, eps, delta, self.actor_lr, query=actor_q,
-                             mask=ok)
+            delta = critic_td_update(
+                learner.critic,
+                s,
+                r,
+                v_next,
+                alpha=self.critic_lr,
+                gamma=self.gamma,
+                query=crit_q,
+                mask=ok,
+            )
+            sac_actor_update(learner.actor, s, a, eps, delta, self.actor_lr, query=actor_q, mask=ok)
         else:
             mlac_actor_update(
-                learner.actor, learner.model, learner.critic, s, a, self.actor_lr,
-                variant=lp.mlac_variant, gamma=self.gamma, saturation=lp.grondman_saturation,
-                gradient=grad, query=actor_q, mask=ok,
+                learner.actor,
+                learner.model,
+                learner.critic,
+                s,
+                a,
+                self.actor_lr,
+                variant=lp.mlac_variant,
+                gamma=self.gamma,
+                saturation=lp.grondman_saturation,
+                gradient=grad,
+                query=actor_q,
+                mask=ok,
             )
             # The actor update does not touch the critic: V(ŝ') and V(s̄) from the gradient's
             # kNN call are still current (SPEC.md §9.5 step 6).
-            critic_td_update(learner.critic, s, r, grad.critic_query.value[:, 0],
-                             alpha=self.critic_lr, gamma=self.gamma,
-                             query=grad.critic_query.select(1), mask=ok)
+            critic_td_update(
+                learner.critic,
+                s,
+                r,
+                grad.critic_query.value[:, 0],
+                alpha=self.critic_lr,
+                gamma=self.gamma,
+                query=grad.critic_query.select(1),
+                mask=ok,
+            )
         # Advance trusted rollouts; restart untrusted ones and those that reached the cap.
         self.state = torch.where(ok[:, None], s_next, s)
         self.steps = torch.where(ok, self.steps + 1, self.steps)
@@ -160,8 +190,11 @@ class DynaPlanner:
 
     def state_dict(self) -> dict:
         return {
-            "state": self.state.clone(), "steps": self.steps.clone(), "updates": self.updates,
-            "skipped": self.skipped.clone(), "restarts": self.restarts.clone(),
+            "state": self.state.clone(),
+            "steps": self.steps.clone(),
+            "updates": self.updates,
+            "skipped": self.skipped.clone(),
+            "restarts": self.restarts.clone(),
             "noise": self.noise.state_dict(),
         }
 

@@ -78,7 +78,7 @@ def critic_td_update(
     if lambda_ is None:
         idx = torch.cat([query.indices, pos[:, None]], dim=1)
         ok = torch.cat([valid, (pos >= 0)[:, None]], dim=1)
-        critic.llr.add_to(idx, alpha * delta, critic.low, critic.high, ok)
+        critic.llr.add_to(idx, alpha * delta, critic.low, critic.high, ok, validate=False)
         return delta
     decay = torch.full_like(delta, lambda_ * gamma)
     if mask is not None:
@@ -86,14 +86,14 @@ def critic_td_update(
     critic.traces.mul_(decay)
     critic.set_traces(query.indices, valid)
     critic.set_traces(pos[:, None], (pos >= 0)[:, None])
-    step = alpha * delta * critic.traces                                   # [B, N]
+    step = alpha * delta * critic.traces  # [B, N]
     # The new sample already holds the full target V + δ: u_pos = 0 (§7.1 step 6).
     keep = torch.ones_like(step).scatter_(1, pos.clamp(min=0)[:, None], 0.0)
     keep = torch.where((pos >= 0)[:, None], keep, torch.ones_like(keep))
     step = step * keep
     if mask is not None:
         step = step * mask[:, None]
-    critic.llr.add_all(step, critic.low, critic.high)
+    critic.llr.add_all(step, critic.low, critic.high, validate=False)
     return delta
 
 
@@ -156,8 +156,9 @@ def mlac_gradient(
             points = torch.cat([points, extra_critic_queries.detach()], dim=1)
         cq = critic.query(points)
         (g,) = torch.autograd.grad(cq.value[:, 0].sum(), uu)
-    pred = ModelPrediction(pred.next_state.detach(), pred.slopes, pred.variance,
-                           pred.mean_distance, pred.k_eff)
+    pred = ModelPrediction(
+        pred.next_state.detach(), pred.slopes, pred.variance, pred.mean_distance, pred.k_eff
+    )
     cq.value = cq.value.detach()
     return MLACGradient(g, pred, cq)
 

@@ -28,12 +28,12 @@ from dynamlac_torch.experiments import (
 def test_first_above_and_never():
     assert first_above([-3000, -1800, -1650, -1900], -1700) == 3
     assert first_above([-3000, -1800], -1700) is None
-    assert first_above([-3000, -1700], -1700) == 2          # ≥, and the last episode counts
+    assert first_above([-3000, -1700], -1700) == 2  # ≥, and the last episode counts
 
 
 def test_k_in_a_row_restarts_after_a_dip():
     curve = [-2000, -1600, -1650, -1800, -1600, -1690, -1500, -2500]
-    assert k_in_a_row(curve, -1700, 3) == 5                 # window 5..7, not 2..3
+    assert k_in_a_row(curve, -1700, 3) == 5  # window 5..7, not 2..3
     assert k_in_a_row(curve, -1700, 2) == 2
     assert k_in_a_row([-1600, -1600], -1700, 3) is None
     assert k_in_a_row([-2000, -1600, -1600, -1600], -1700, 3) == 2  # window ends in the last one
@@ -46,7 +46,7 @@ def test_converged_rule():
 
     rule = converged_rule(-1700, 3)
     c = torch.tensor([[-2000.0, -1600, -1600, -1600], [-1650, -1800, -1600, -1600]])
-    assert not rule(c)                                  # learner 1 has no 3-in-a-row window
+    assert not rule(c)  # learner 1 has no 3-in-a-row window
     c[1, 1] = -1650
     assert rule(c)
 
@@ -168,11 +168,14 @@ def test_tiny_sweep_end_to_end_and_skip(tmp_path):
     with open(os.path.join(out, "report.md")) as f:
         report = f.read()
     assert "| sac | – | 3 |" in report and "130.6 [112.7, 148.5]" in report
-    stamps = {c.name: os.path.getmtime(os.path.join(out, "cells", c.name, "summary.json"))
-              for c in TINY}
+    stamps = {
+        c.name: os.path.getmtime(os.path.join(out, "cells", c.name, "summary.json")) for c in TINY
+    }
     run_sweep("fig2a", out, seeds=2, jobs=1, progress=False, cells=TINY)
     for c in TINY:
-        assert os.path.getmtime(os.path.join(out, "cells", c.name, "summary.json")) == stamps[c.name]
+        assert (
+            os.path.getmtime(os.path.join(out, "cells", c.name, "summary.json")) == stamps[c.name]
+        )
     with pytest.raises(ValueError, match="different configuration"):
         run_sweep("fig2a", out, seeds=3, jobs=1, progress=False, cells=TINY)
 
@@ -184,11 +187,23 @@ def test_tiny_sweep_end_to_end_and_skip(tmp_path):
 
 def test_cli_train_resume_and_show(tmp_path, capsys):
     d = str(tmp_path / "t")
-    args = ["train", "--algo", "mlac", "--setting", "hard", "--seeds", "2", "--episodes", "2",
-            "--out", d, "--quiet"]
+    args = [
+        "train",
+        "--algo",
+        "mlac",
+        "--setting",
+        "hard",
+        "--seeds",
+        "2",
+        "--episodes",
+        "2",
+        "--out",
+        d,
+        "--quiet",
+    ]
     assert main(args) == 0
     first = read_curves(d)
-    assert main(args) == 0                       # rerun: finished, nothing recomputed
+    assert main(args) == 0  # rerun: finished, nothing recomputed
     assert torch.equal(read_curves(d), first)
     out = capsys.readouterr().out
     assert '"episodes": 2' in out
@@ -207,8 +222,41 @@ def test_cli_bad_input(tmp_path, capsys):
     with pytest.raises(SystemExit, match="updates"):
         main(["train", "--algo", "sac", "--updates", "4", "--out", str(tmp_path)])
     d = str(tmp_path / "t")
-    assert main(["train", "--algo", "sac", "--episodes", "1", "--seeds", "1", "--out", d,
-                 "--quiet"]) == 0
-    assert main(["train", "--algo", "mlac", "--episodes", "1", "--seeds", "1", "--out", d,
-                 "--quiet"]) == 2
+    assert (
+        main(["train", "--algo", "sac", "--episodes", "1", "--seeds", "1", "--out", d, "--quiet"])
+        == 0
+    )
+    assert (
+        main(["train", "--algo", "mlac", "--episodes", "1", "--seeds", "1", "--out", d, "--quiet"])
+        == 2
+    )
     assert "different configuration" in capsys.readouterr().err
+
+
+def test_truncated_curves_detected_and_recomputed(tmp_path):
+    d = str(tmp_path / "r")
+    cfg = RunConfig("sac", "hard", 2, (0, 1))
+    run(cfg, d)
+    ref = read_curves(d)
+    path = os.path.join(d, "curves.csv")
+    with open(path) as f:
+        lines = f.readlines()
+    with open(path, "w") as f:
+        f.writelines(lines[:-2])  # half-written file
+    from dynamlac_torch.experiments import load_summary
+
+    assert load_summary(d) is None
+    run(cfg, d)
+    assert torch.equal(read_curves(d), ref)
+
+
+def test_corrupt_checkpoint_is_not_used(tmp_path):
+    d = str(tmp_path / "r")
+    cfg = RunConfig("sac", "hard", 2, (0,))
+    run(cfg, d)
+    ref = read_curves(d)
+    os.remove(os.path.join(d, "summary.json"))
+    with open(os.path.join(d, "checkpoint.pt"), "wb") as f:
+        f.write(b"not a checkpoint")
+    run(cfg, d)
+    assert torch.equal(read_curves(d), ref)

@@ -27,12 +27,14 @@ def plain_loop(algorithm, seeds, episodes, setting="hard", planning_steps=None):
     u_max = {"hard": 1.5, "normal": 3.0}[setting]
     B = len(seeds)
     env, ev = PendulumSwingUpEnv(B, u_max), PendulumSwingUpEnv(B, u_max)
-    learner = ActorCriticLearner(B, preset.rule, preset.learner, seeds, u_max=u_max,
-                                 use_model=preset.uses_model)
+    learner = ActorCriticLearner(
+        B, preset.rule, preset.learner, seeds, u_max=u_max, use_model=preset.uses_model
+    )
     planner = None
     if preset.planner is not None:
-        planner = DynaPlanner(learner, preset.planner, env_reward_fn(env), env.observation_low,
-                              env.observation_high)
+        planner = DynaPlanner(
+            learner, preset.planner, env_reward_fn(env), env.observation_low, env.observation_high
+        )
     curves = []
     for _ in range(episodes):
         td = env.reset()
@@ -40,8 +42,9 @@ def plain_loop(algorithm, seeds, episodes, setting="hard", planning_steps=None):
             a, _, eps = learner.act(td["observation"])
             td["action"] = a
             nxt = env.step(td)["next"]
-            learner.update(td["observation"], a, eps, nxt["reward"], nxt["observation"],
-                           nxt["done"])
+            learner.update(
+                td["observation"], a, eps, nxt["reward"], nxt["observation"], nxt["done"]
+            )
             if planner is not None:
                 planner.plan(preset.planner.planning_steps)
             td = nxt.clone()
@@ -124,7 +127,9 @@ def test_policy_module_keys_and_noise():
 def test_traces_reset_at_episode_start():
     trainer = make_trainer("sac", 1, [0], setting="hard", episodes=1)
     trainer.train()
-    assert torch.equal(trainer.learner.critic.traces, torch.zeros_like(trainer.learner.critic.traces))
+    assert torch.equal(
+        trainer.learner.critic.traces, torch.zeros_like(trainer.learner.critic.traces)
+    )
     assert trainer.learner.episode_step.item() == 0
 
 
@@ -133,8 +138,14 @@ def test_reference_episode_end_changes_only_last_transition():
     learner = ActorCriticLearner(1, "mlac", p, [0], u_max=1.5)
     s = torch.tensor([[-3.0, 0.5]], dtype=F64)
     s2 = torch.tensor([[-2.9, 0.6]], dtype=F64)
-    learner.update(s, torch.zeros(1, 1, dtype=F64), torch.zeros(1, 1, dtype=F64),
-                   -torch.ones(1, 1, dtype=F64), s2, torch.tensor([True]))
+    learner.update(
+        s,
+        torch.zeros(1, 1, dtype=F64),
+        torch.zeros(1, 1, dtype=F64),
+        -torch.ones(1, 1, dtype=F64),
+        s2,
+        torch.tensor([True]),
+    )
     # The fake last transition (s, u) → s is what the model stored.
     assert torch.allclose(learner.model.llr.outputs[0, 0], learner.normalize(s)[0])
     assert bool(learner.skip_planning.all())
@@ -202,10 +213,17 @@ def test_unknown_algorithm_and_update_inputs():
     good = torch.zeros(2, 2, dtype=F64)
     one = torch.zeros(2, 1, dtype=F64)
     with pytest.raises(ValueError, match="observation"):
-        learner.update(torch.full((2, 2), float("nan"), dtype=F64), one, one, one, good,
-                       torch.zeros(2, dtype=torch.bool))
+        learner.update(
+            torch.full((2, 2), float("nan"), dtype=F64),
+            one,
+            one,
+            one,
+            good,
+            torch.zeros(2, dtype=torch.bool),
+        )
     with pytest.raises(ValueError, match="action"):
-        learner.update(good, torch.zeros(2, 2, dtype=F64), one, one, good,
-                       torch.zeros(2, dtype=torch.bool))
+        learner.update(
+            good, torch.zeros(2, 2, dtype=F64), one, one, good, torch.zeros(2, dtype=torch.bool)
+        )
     with pytest.raises(TypeError, match="reward"):
         learner.update(good, one, one, one.float(), good, torch.zeros(2, dtype=torch.bool))

@@ -17,14 +17,20 @@ F64 = torch.float64
 # Independent reference: one learner, plain loops over neighbours, normal equations.
 # ---------------------------------------------------------------------------------------------
 class RefLLR:
-    def __init__(self, N, n, l, k, weighting="uniform", smoothing="simultaneous", ridge=1e-6,
-                 offset=0.01):
+    def __init__(
+        self, N, n, l, k, weighting="uniform", smoothing="simultaneous", ridge=1e-6, offset=0.01
+    ):
         self.X = np.zeros((N, n))
         self.Y = np.zeros((N, l))
         self.rel = np.zeros(N)
         self.count = 0
         self.N, self.n, self.l, self.k = N, n, l, k
-        self.weighting, self.smoothing, self.ridge, self.offset = weighting, smoothing, ridge, offset
+        self.weighting, self.smoothing, self.ridge, self.offset = (
+            weighting,
+            smoothing,
+            ridge,
+            offset,
+        )
 
     def knn(self, q):
         if self.count <= 4 * self.n:
@@ -51,8 +57,13 @@ class RefLLR:
     def query(self, q):
         rows = self.knn(q)
         if not rows:
-            return dict(value=np.zeros(self.l), slopes=np.zeros((self.l, self.n)), rows=[],
-                        variance=np.full(self.l, np.inf), mean_distance=np.inf)
+            return dict(
+                value=np.zeros(self.l),
+                slopes=np.zeros((self.l, self.n)),
+                rows=[],
+                variance=np.full(self.l, np.inf),
+                mean_distance=np.inf,
+            )
         beta, A, Bm, w, d, M = self.fit(rows, q)
         value = np.append(q, 1.0) @ beta
         R = A @ beta - Bm
@@ -61,8 +72,9 @@ class RefLLR:
         p_eff = sum(w[i] ** 2 * A[i] @ Minv @ A[i] for i in range(len(rows)))
         den = n_eff - p_eff
         var = (R**2).sum(0) / den if den > 0 else np.full(self.l, np.inf)
-        return dict(value=value, slopes=beta[: self.n].T, rows=rows, variance=var,
-                    mean_distance=d.mean())
+        return dict(
+            value=value, slopes=beta[: self.n].T, rows=rows, variance=var, mean_distance=d.mean()
+        )
 
     def insert(self, x, y):
         K = self.knn(x)
@@ -121,7 +133,7 @@ def test_l1_affine_map_recovered(weighting):
     assert torch.allclose(r.slopes, t(W).expand(1, 10, l, n), atol=1e-6, rtol=0)
     # Filled through insert(): smoothing refits stay on the map up to the 1e-6 ridge shrinkage.
     m2 = LLR(1, 100, n, l, 20, weighting=weighting)
-    for x, y in zip(X, Y):
+    for x, y in zip(X, Y, strict=False):
         m2.insert(t(x)[None], t(y)[None])
     assert torch.allclose(m2.query(q).value, q @ t(W).T + t(c), atol=1e-5, rtol=0)
 
@@ -169,8 +181,9 @@ def test_l3_l7_query_matches_reference(weighting):
             np.testing.assert_allclose(r.value[b, j].numpy(), ref["value"], atol=1e-10)
             np.testing.assert_allclose(r.slopes[b, j].numpy(), ref["slopes"], atol=1e-9)
             np.testing.assert_allclose(r.variance[b, j].numpy(), ref["variance"], rtol=1e-7)
-            np.testing.assert_allclose(r.mean_distance[b, j].item(), ref["mean_distance"],
-                                       rtol=1e-12)
+            np.testing.assert_allclose(
+                r.mean_distance[b, j].item(), ref["mean_distance"], rtol=1e-12
+            )
 
 
 def test_l3_k_eff_below_k():
@@ -278,15 +291,21 @@ def test_l5_sequential_hand_example():
 
 def test_l6_evenly_rejects_crowded_and_evicts_sparse():
     m = LLR(1, 12, 1, 1, 3, min_samples_factor=0)
-    xs = torch.tensor([[0.0], [0.1], [0.2], [5.0], [10.0], [0.15], [3.0], [7.0], [8.0], [9.0],
-                       [1.0], [2.0]], dtype=F64)
+    xs = torch.tensor(
+        [[0.0], [0.1], [0.2], [5.0], [10.0], [0.15], [3.0], [7.0], [8.0], [9.0], [1.0], [2.0]],
+        dtype=F64,
+    )
     for x in xs:
         m.insert(x[None], torch.zeros(1, 1, dtype=F64))
     assert m.count.item() == 12
     ref = RefLLR(12, 1, 1, 3)
     ref.knn = lambda q: sorted(range(ref.count), key=lambda i: abs(ref.X[i, 0] - q[0]))[:3]
-    ref.X, ref.Y, ref.rel, ref.count = (m.inputs[0].numpy().copy(), m.outputs[0].numpy().copy(),
-                                        m.relevance[0].numpy().copy(), 12)
+    ref.X, ref.Y, ref.rel, ref.count = (
+        m.inputs[0].numpy().copy(),
+        m.outputs[0].numpy().copy(),
+        m.relevance[0].numpy().copy(),
+        12,
+    )
     before = m.outputs.clone()
     # Crowded region: rejected, but smoothing and relevance updates still happened.
     m.outputs[0, 1] = 4.0
@@ -367,7 +386,7 @@ def test_l8_batch_invariance_bitwise(weighting):
     big = LLR(B, N, n, l, k, weighting=weighting)
     alone = LLR(1, N, n, l, k, weighting=weighting)
     target = 5
-    for step in range(60):
+    for _step in range(60):
         x = rng.normal(size=(B, n))
         y = rng.normal(size=(B, l))
         # learners fill at different rates; learner 5 stays below k for a while
@@ -393,9 +412,9 @@ def test_l8_batch_invariance_bitwise(weighting):
 def test_degenerate_neighbourhoods_are_finite(weighting):
     m = LLR(3, 30, 2, 1, 10, weighting=weighting)
     for i in range(25):
-        same = torch.zeros(1, 2, dtype=F64)                       # all identical
+        same = torch.zeros(1, 2, dtype=F64)  # all identical
         line = torch.tensor([[i * 0.1, 2 * i * 0.1]], dtype=F64)  # collinear
-        huge = torch.tensor([[1e6 * (i % 3), -1e6]], dtype=F64)   # extreme but finite
+        huge = torch.tensor([[1e6 * (i % 3), -1e6]], dtype=F64)  # extreme but finite
         x = torch.cat([same, line, huge])
         m.insert(x, torch.randn(3, 1, dtype=F64) * 100)
         r = m.query(torch.randn(3, 5, 2, dtype=F64), diagnostics=True)
@@ -409,13 +428,20 @@ def test_degenerate_neighbourhoods_are_finite(weighting):
 # ---------------------------------------------------------------------------------------------
 @settings(max_examples=30, deadline=None)
 @given(
-    B=st.integers(1, 4), N=st.integers(2, 30), n=st.integers(1, 3), l=st.integers(1, 2),
-    kfrac=st.floats(0, 1), inserts=st.integers(0, 40), M=st.integers(1, 3),
+    B=st.integers(1, 4),
+    N=st.integers(2, 30),
+    n=st.integers(1, 3),
+    l=st.integers(1, 2),
+    kfrac=st.floats(0, 1),
+    inserts=st.integers(0, 40),
+    M=st.integers(1, 3),
     weighting=st.sampled_from(["uniform", "gaussian"]),
-    smoothing=st.sampled_from(["simultaneous", "sequential"]), seed=st.integers(0, 2**16),
+    smoothing=st.sampled_from(["simultaneous", "sequential"]),
+    seed=st.integers(0, 2**16),
 )
-def test_property_shapes_finite_and_affine_consistency(B, N, n, l, kfrac, inserts, M, weighting,
-                                                       smoothing, seed):
+def test_property_shapes_finite_and_affine_consistency(
+    B, N, n, l, kfrac, inserts, M, weighting, smoothing, seed
+):
     g = torch.Generator().manual_seed(seed)
     k = 2 + int(kfrac * (N - 2))
     m = LLR(B, N, n, l, k, weighting=weighting, smoothing=smoothing)
@@ -475,3 +501,54 @@ def test_bad_query_and_insert_inputs():
     with pytest.raises(TypeError, match="mask"):
         m.insert(torch.zeros(2, 2, dtype=F64), torch.zeros(2, 1, dtype=F64), torch.ones(2))
     assert m.count.tolist() == [0, 0]  # nothing was written by the rejected calls
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    N=st.integers(2, 25),
+    n=st.integers(1, 3),
+    kfrac=st.floats(0, 1),
+    kind=st.sampled_from(["duplicates", "collinear", "extreme", "tiny"]),
+    weighting=st.sampled_from(["uniform", "gaussian"]),
+    smoothing=st.sampled_from(["simultaneous", "sequential"]),
+    seed=st.integers(0, 2**16),
+    exponent=st.integers(-12, 100),
+)
+def test_fuzz_degenerate_samples_never_nan(N, n, kfrac, kind, weighting, smoothing, seed, exponent):
+    """The fuzz of benchmarks/fuzz_llr.py at a small budget: finite inputs, finite outputs."""
+    g = torch.Generator().manual_seed(seed)
+    k = 2 + int(kfrac * (N - 2))
+    B = 3
+    m = LLR(B, N, n, 1, k, weighting=weighting, smoothing=smoothing)
+    base = torch.randn(B, n, generator=g, dtype=F64)
+    for _i in range(2 * N + 5):
+        if kind == "duplicates":
+            x = base.clone()
+        elif kind == "collinear":
+            x = torch.randn(B, 1, generator=g, dtype=F64) * torch.linspace(1, 2, n, dtype=F64)
+        elif kind == "extreme":
+            x = torch.randn(B, n, generator=g, dtype=F64) * 10.0**exponent
+        else:
+            x = base + 1e-12 * torch.randn(B, n, generator=g, dtype=F64)
+        pos = m.insert(x, torch.randn(B, 1, generator=g, dtype=F64) * 100)
+        r = m.query(x, diagnostics=True)
+        m.add_to(torch.cat([r.indices, pos[:, None]], 1), torch.ones(B, 1, dtype=F64), -1e3, 1e3)
+        assert bool(torch.isfinite(r.value).all()) and bool(torch.isfinite(r.slopes).all())
+        assert not bool(torch.isnan(r.variance).any() or torch.isnan(r.mean_distance).any())
+        assert bool(torch.isfinite(m.outputs).all()) and bool(torch.isfinite(m.relevance).all())
+
+
+def test_add_to_and_add_all_bad_input():
+    m = LLR(2, 10, 1, 1, 2)
+    with pytest.raises(TypeError, match="indices"):
+        m.add_to(torch.zeros(2, 3), torch.zeros(2, 1, dtype=F64), -1, 1)
+    with pytest.raises(ValueError, match="indices"):
+        m.add_to(torch.full((2, 3), 10), torch.zeros(2, 1, dtype=F64), -1, 1)
+    with pytest.raises(ValueError, match="delta"):
+        m.add_to(
+            torch.zeros(2, 3, dtype=torch.int64), torch.full((2, 1), float("nan"), dtype=F64), -1, 1
+        )
+    with pytest.raises(ValueError, match="low"):
+        m.add_to(torch.zeros(2, 3, dtype=torch.int64), torch.zeros(2, 1, dtype=F64), 1, -1)
+    with pytest.raises(ValueError, match="delta"):
+        m.add_all(torch.zeros(2, 9, dtype=F64), -1, 1)

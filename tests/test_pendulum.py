@@ -1,4 +1,4 @@
-"""PendulumSwingUpEnv: specs, physics against an independent integrator, flags, resets, bad input."""
+"""PendulumSwingUpEnv: specs, physics vs an independent integrator, flags, resets, bad input."""
 
 import math
 
@@ -20,7 +20,10 @@ def scipy_step(state, u, c=C, dt=0.03):
 
     def f(_t, x):
         th, om = x
-        return [om, (c.m * c.g * c.l * math.sin(th) - (c.b + c.K**2 / c.R) * om + c.K / c.R * u) / c.J]
+        return [
+            om,
+            (c.m * c.g * c.l * math.sin(th) - (c.b + c.K**2 / c.R) * om + c.K / c.R * u) / c.J,
+        ]
 
     sol = solve_ivp(f, (0.0, dt), state, method="DOP853", rtol=1e-12, atol=1e-12)
     return sol.y[:, -1]
@@ -56,10 +59,8 @@ def test_one_step_against_scipy_random_states():
     rng = np.random.default_rng(0)
     states = np.stack([rng.uniform(-math.pi, math.pi, 100), rng.uniform(-30, 30, 100)], -1)
     us = rng.uniform(-3, 3, 100)
-    ours = rk4_step(
-        torch.tensor(states), torch.tensor(us)[:, None], C, 0.03, 10
-    ).numpy()
-    ref = np.stack([scipy_step(s, u) for s, u in zip(states, us)])
+    ours = rk4_step(torch.tensor(states), torch.tensor(us)[:, None], C, 0.03, 10).numpy()
+    ref = np.stack([scipy_step(s, u) for s, u in zip(states, us, strict=False)])
     assert np.abs(ours - ref).max() < 1e-6
 
 
@@ -127,9 +128,13 @@ def test_e3_start_state_zero_action():
         out = env.step(td)
         r = out["next", "reward"].item()
         if t == 0:
-            assert out["next", "observation"].sub(
-                torch.tensor([[-math.pi, 0.0]], dtype=torch.float64)
-            ).abs().max() <= 1e-12
+            assert (
+                out["next", "observation"]
+                .sub(torch.tensor([[-math.pi, 0.0]], dtype=torch.float64))
+                .abs()
+                .max()
+                <= 1e-12
+            )
             assert abs(r - (-5 * math.pi**2)) <= 1e-9
         total += r
         td = out["next"].clone()
@@ -140,8 +145,9 @@ def test_reward_formula_on_next_state():
     s = torch.tensor([[0.5, -2.0], [-3.0, 10.0]], dtype=torch.float64)
     u = torch.tensor([[1.0], [-2.5]], dtype=torch.float64)
     r = swingup_reward(s, u)
-    expected = torch.tensor([[-5 * 0.25 - 0.1 * 4 - 1.0], [-5 * 9 - 0.1 * 100 - 6.25]],
-                            dtype=torch.float64)
+    expected = torch.tensor(
+        [[-5 * 0.25 - 0.1 * 4 - 1.0], [-5 * 9 - 0.1 * 100 - 6.25]], dtype=torch.float64
+    )
     assert torch.allclose(r, expected, atol=0, rtol=1e-15)
     # The env's reward is this function of the *next* observation and the clamped action.
     env = PendulumSwingUpEnv(2, 1.5)
@@ -204,7 +210,7 @@ def test_partial_reset_only_masked():
     assert torch.equal(env.state[1], before[1]) and torch.equal(env.state[3], before[3])
     # The step counter restarts only for the reset rows: they truncate 5 steps later.
     td = out
-    for t in range(95):
+    for _t in range(95):
         td["action"] = torch.zeros(4, 1, dtype=torch.float64)
         o = env.step(td)
         td = o["next"].clone()

@@ -19,8 +19,9 @@ OBS_LOW, OBS_HIGH = PendulumSwingUpEnv.observation_low, PendulumSwingUpEnv.obser
 def trained_learner(rule="mlac", B=2, episodes=1, seeds=None):
     """Learners after one real episode of MLAC (the model holds 100 samples)."""
     preset = DYNA_MLAC if rule == "mlac" else DYNA_SAC
-    trainer = make_trainer(preset.name, B, seeds or list(range(B)), setting="hard",
-                           episodes=episodes, planning_steps=1)
+    trainer = make_trainer(
+        preset.name, B, seeds or list(range(B)), setting="hard", episodes=episodes, planning_steps=1
+    )
     trainer.train()
     return trainer.learner
 
@@ -43,17 +44,17 @@ def test_restart_after_rollout_cap(rule):
     learner = trained_learner(rule)
     params = PlannerParams(trust_var_fraction=1e12, trust_mean_distance_limit=1e12)
     planner = DynaPlanner(learner, params, swingup_reward, OBS_LOW, OBS_HIGH)
-    learner.started_episode.fill_(True)          # as after the first step of an episode
+    learner.started_episode.fill_(True)  # as after the first step of an episode
     planner.plan(1)
     assert planner.steps.tolist() == [1, 1]
     learner.started_episode.fill_(False)
     planner.plan(98)
     assert planner.steps.tolist() == [99, 99]
-    planner.plan(1)                              # the 100th simulated step restarts
+    planner.plan(1)  # the 100th simulated step restarts
     assert planner.steps.tolist() == [0, 0]
     assert torch.equal(planner.state, learner.episode_start_state)
     assert planner.skipped.tolist() == [0, 0]
-    assert planner.restarts.tolist() == [2, 2]   # the episode start and the cap
+    assert planner.restarts.tolist() == [2, 2]  # the episode start and the cap
 
 
 @pytest.mark.parametrize("rule", ["sac", "mlac"])
@@ -66,7 +67,7 @@ def test_untrusted_predictions_restart_and_count_as_skipped(rule):
     assert planner.updates == 7 and planner.noise.counter == 7  # skipped iterations count
     assert planner.skipped.tolist() == [7, 7]
     assert planner.steps.tolist() == [0, 0]
-    for k, v in tensors(learner).items():      # no memory changes
+    for k, v in tensors(learner).items():  # no memory changes
         assert torch.equal(v, before[k]), k
 
 
@@ -77,16 +78,25 @@ def test_trust_test_formula():
     k = torch.tensor([10])
     ok = planner.trusted(torch.tensor([[0.19, 0.23]], dtype=F64), torch.tensor([6.4], dtype=F64), k)
     assert ok.tolist() == [True]
-    assert planner.trusted(torch.tensor([[0.21, 0.1]], dtype=F64), torch.tensor([1.0]), k).tolist() == [False]
-    assert planner.trusted(torch.tensor([[0.1, 0.1]], dtype=F64), torch.tensor([6.6]), k).tolist() == [False]
-    assert planner.trusted(torch.full((1, 2), math.inf, dtype=F64), torch.tensor([1.0]), k).tolist() == [False]
+    assert planner.trusted(
+        torch.tensor([[0.21, 0.1]], dtype=F64), torch.tensor([1.0]), k
+    ).tolist() == [False]
+    assert planner.trusted(
+        torch.tensor([[0.1, 0.1]], dtype=F64), torch.tensor([6.6]), k
+    ).tolist() == [False]
+    assert planner.trusted(
+        torch.full((1, 2), math.inf, dtype=F64), torch.tensor([1.0]), k
+    ).tolist() == [False]
 
 
 @pytest.mark.parametrize("on_next", [False, True])
 def test_planning_reward_state(on_next):
     learner = trained_learner("sac")
-    params = PlannerParams(trust_var_fraction=1e12, trust_mean_distance_limit=1e12,
-                           planning_reward_on_next_state=on_next)
+    params = PlannerParams(
+        trust_var_fraction=1e12,
+        trust_mean_distance_limit=1e12,
+        planning_reward_on_next_state=on_next,
+    )
     spy = RewardSpy()
     planner = DynaPlanner(learner, params, spy, OBS_LOW, OBS_HIGH)
     planner.plan(1)
@@ -155,6 +165,7 @@ def test_planner_bad_arguments():
         PlannerParams(planning_steps=0)
     with pytest.raises(ValueError, match="updates_per_step"):
         from dynamlac_torch.trainers import DynaPlanningHook
+
         DynaPlanningHook(None, 0)
     with pytest.raises(ValueError, match="planning"):
         make_trainer("sac", 1, [0], planning_steps=4)
@@ -162,8 +173,9 @@ def test_planner_bad_arguments():
 
 def test_learned_model_env_specs_and_rollout():
     learner = trained_learner("mlac")
-    env = LearnedModelEnv(learner.model, swingup_reward, state_scale=learner.params.state_scale,
-                          u_max=1.5)
+    env = LearnedModelEnv(
+        learner.model, swingup_reward, state_scale=learner.params.state_scale, u_max=1.5
+    )
     check_env_specs(env)
     td = env.rollout(20, policy=learner.greedy_module(), break_when_any_done=False)
     assert td.batch_size == (2, 20)
@@ -187,8 +199,15 @@ def test_dyna_mlac_learns_hard_setting():
     def five_reached(curves):
         return int((curves >= -1700).any(dim=1).sum()) >= 5
 
-    trainer = make_trainer("dyna_mlac", 8, list(range(8)), setting="hard", episodes=60,
-                           planning_steps=16, stop_rule=five_reached)
+    trainer = make_trainer(
+        "dyna_mlac",
+        8,
+        list(range(8)),
+        setting="hard",
+        episodes=60,
+        planning_steps=16,
+        stop_rule=five_reached,
+    )
     trainer.train()
     reached = (trainer.learning_curves >= -1700).any(dim=1)
     assert int(reached.sum()) >= 5, trainer.learning_curves.max(dim=1).values

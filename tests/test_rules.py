@@ -16,8 +16,9 @@ from dynamlac_torch.rules import (
 )
 
 F64 = torch.float64
-SMALL = LearnerParams(actor_memory=30, actor_k=4, critic_memory=30, critic_k=5, model_memory=40,
-                      model_k=6)
+SMALL = LearnerParams(
+    actor_memory=30, actor_k=4, critic_memory=30, critic_k=5, model_memory=40, model_k=6
+)
 
 
 def filled_critic(B=2, n_samples=20, seed=0):
@@ -39,8 +40,7 @@ def test_traced_critic_update_matches_plain_loop():
     r = torch.tensor([[-3.0], [-50.0]], dtype=F64)
     alpha, gamma, lam = 0.2, 0.97, 0.65
     q_s, v_next = critic_values(critic, s, s2)
-    delta = critic_td_update(critic, s, r, v_next, alpha=alpha, gamma=gamma, lambda_=lam,
-                             query=q_s)
+    delta = critic_td_update(critic, s, r, v_next, alpha=alpha, gamma=gamma, lambda_=lam, query=q_s)
     # Reference: the same steps written as plain loops over learners and slots.
     for b in range(B):
         qb = ref.llr.query(s)
@@ -102,8 +102,17 @@ def test_masked_critic_update_leaves_learner_untouched():
     mask = torch.tensor([True, False, True])
     for lam in (None, 0.65):
         q, vn = critic_values(critic, s, s)
-        critic_td_update(critic, s, -torch.ones(3, 1, dtype=F64), vn, alpha=0.2, gamma=0.97,
-                         lambda_=lam, query=q, mask=mask)
+        critic_td_update(
+            critic,
+            s,
+            -torch.ones(3, 1, dtype=F64),
+            vn,
+            alpha=0.2,
+            gamma=0.97,
+            lambda_=lam,
+            query=q,
+            mask=mask,
+        )
     for key, v in critic.state_dict().items():
         assert torch.equal(v[1], snap[key][1]), key
 
@@ -114,12 +123,14 @@ def test_sac_actor_update_delta_and_shift():
     actor = Actor(B, u_max, SMALL)
     g = torch.Generator().manual_seed(3)
     for _ in range(15):
-        actor.llr.insert(torch.randn(B, 2, generator=g, dtype=F64),
-                         torch.rand(B, 1, generator=g, dtype=F64) - 0.5)
+        actor.llr.insert(
+            torch.randn(B, 2, generator=g, dtype=F64),
+            torch.rand(B, 1, generator=g, dtype=F64) - 0.5,
+        )
     ref = copy.deepcopy(actor)
     s = torch.randn(B, 2, dtype=F64)
     a = torch.tensor([[0.4], [1.5]], dtype=F64)
-    eps = torch.tensor([[0.3], [2.0]], dtype=F64)     # unclipped noise
+    eps = torch.tensor([[0.3], [2.0]], dtype=F64)  # unclipped noise
     delta = torch.tensor([[-5.0], [0.2]], dtype=F64)
     _, q = actor.query(s)
     step = sac_actor_update(actor, s, a, eps, delta, 0.03, query=q)
@@ -142,8 +153,9 @@ def test_actor_insert_paper_option():
         actor.llr.insert(torch.tensor([[0.1 * i, 0.0]], dtype=F64), torch.zeros(1, 1, dtype=F64))
     s = torch.tensor([[0.55, 0.0]], dtype=F64)
     pi, q = actor.query(s)
-    actor.insert_and_shift(s, torch.tensor([[2.0]], dtype=F64), torch.tensor([[0.5]], dtype=F64),
-                           query=q)
+    actor.insert_and_shift(
+        s, torch.tensor([[2.0]], dtype=F64), torch.tensor([[0.5]], dtype=F64), query=q
+    )
     # Stores π(s) + Δ (here π = 0), not the executed action 2.0; the new row is not shifted again.
     assert abs(actor.llr.outputs[0, 12, 0].item() - 0.5) < 1e-12
 
@@ -165,8 +177,8 @@ def test_mlac_gradient_is_product_of_local_slopes():
     u = torch.tensor([[0.2], [-0.7]], dtype=F64)
     grad = mlac_gradient(model, critic, s, u)
     pred = model.query(s, u)
-    jv = critic.query(pred.next_state).slopes          # [B, 1, 2]   ∂V/∂s at ŝ'
-    jf = pred.slopes[:, :, 2:3]                        # [B, 2, 1]   ∂ŝ'/∂u
+    jv = critic.query(pred.next_state).slopes  # [B, 1, 2]   ∂V/∂s at ŝ'
+    jf = pred.slopes[:, :, 2:3]  # [B, 2, 1]   ∂ŝ'/∂u
     expect = (jv @ jf)[:, 0, :]
     assert torch.allclose(grad.g, expect, atol=1e-10)
     assert bool((expect != 0).all())
@@ -176,7 +188,7 @@ def test_mlac_gradient_zero_while_memories_are_small():
     model = ProcessModel(1, SMALL)
     critic = filled_critic(1)
     s = torch.zeros(1, 2, dtype=F64)
-    for i in range(6):  # 6 inserts (< 13 samples): the model cannot answer
+    for _i in range(6):  # 6 inserts (< 13 samples): the model cannot answer
         model.llr.insert(torch.randn(1, 3, dtype=F64), torch.randn(1, 2, dtype=F64))
     g = mlac_gradient(model, critic, s, torch.zeros(1, 1, dtype=F64)).g
     assert torch.equal(g, torch.zeros(1, 1, dtype=F64))
@@ -205,16 +217,19 @@ def test_mlac_actor_update_costa_and_grondman():
 def test_model_seam_duplication_forward_crossing():
     model = ProcessModel(1, SMALL)
     s = torch.tensor([[9.8, 1.0]], dtype=F64)
-    s2 = torch.tensor([[-9.9, 1.2]], dtype=F64)        # wrapped forward through +10 → −10
+    s2 = torch.tensor([[-9.9, 1.2]], dtype=F64)  # wrapped forward through +10 → −10
     u = torch.tensor([[0.5]], dtype=F64)
     model.write(s, u, s2)
     rows = torch.cat([model.llr.inputs[0, :4], model.llr.outputs[0, :4]], -1)
-    want = torch.tensor([
-        [9.8, 1.0, 0.5, 10.1, 1.2],     # primary 1: unwrapped target
-        [-10.2, 1.0, 0.5, -9.9, 1.2],   # its duplicate one period down (= primary 2)
-        [-10.2, 1.0, 0.5, -9.9, 1.2],   # primary 2: unwrapped input
-        [9.8, 1.0, 0.5, 10.1, 1.2],     # its duplicate (= primary 1)
-    ], dtype=F64)
+    want = torch.tensor(
+        [
+            [9.8, 1.0, 0.5, 10.1, 1.2],  # primary 1: unwrapped target
+            [-10.2, 1.0, 0.5, -9.9, 1.2],  # its duplicate one period down (= primary 2)
+            [-10.2, 1.0, 0.5, -9.9, 1.2],  # primary 2: unwrapped input
+            [9.8, 1.0, 0.5, 10.1, 1.2],  # its duplicate (= primary 1)
+        ],
+        dtype=F64,
+    )
     assert model.llr.count.item() == 4
     assert torch.allclose(rows, want, atol=1e-12)
 
@@ -239,8 +254,9 @@ def test_model_query_rewraps_angle_once():
     # An exact affine map that predicts θ' = θ + 1 (no smoothing effect on affine data).
     g = torch.Generator().manual_seed(0)
     for _ in range(20):
-        x = torch.rand(1, 3, generator=g, dtype=F64) * torch.tensor([4.0, 1.0, 1.0]) + \
-            torch.tensor([7.0, 0.0, 0.0])
+        x = torch.rand(1, 3, generator=g, dtype=F64) * torch.tensor([4.0, 1.0, 1.0]) + torch.tensor(
+            [7.0, 0.0, 0.0]
+        )
         model.llr.insert(x, x[:, :2] + torch.tensor([[1.0, 0.0]], dtype=F64))
     pred = model.query(torch.tensor([[9.5, 0.5]], dtype=F64), torch.zeros(1, 1, dtype=F64))
     assert abs(pred.next_state[0, 0].item() - (10.5 - 20.0)) < 1e-3  # ridge shrinkage only

@@ -77,8 +77,9 @@ class LearnedModelEnv(EnvBase):
         self.action_spec = Bounded(-self.u_max, self.u_max, (*bs, 1), dtype=dtype, device=device)
         self.reward_spec = Unbounded((*bs, 1), dtype=dtype, device=device)
         flag = Categorical(2, (*bs, 1), dtype=torch.bool, device=device)
-        self.done_spec = Composite(done=flag, terminated=flag.clone(), truncated=flag.clone(),
-                                   shape=bs)
+        self.done_spec = Composite(
+            done=flag, terminated=flag.clone(), truncated=flag.clone(), shape=bs
+        )
         self._state = self._start.expand(*bs, n).clone()
         self._steps = torch.zeros(bs, dtype=torch.int64, device=device)
 
@@ -96,11 +97,16 @@ class LearnedModelEnv(EnvBase):
         n = self._state.shape[-1]
         zeros = torch.zeros((*bs, 1), dtype=torch.bool, device=self.device)
         return TensorDict(
-            {"observation": self._state.clone(),
-             "model_variance": torch.zeros(*bs, n, dtype=self.dtype, device=self.device),
-             "model_mean_distance": torch.zeros(*bs, 1, dtype=self.dtype, device=self.device),
-             "done": zeros, "terminated": zeros.clone(), "truncated": zeros.clone()},
-            batch_size=bs, device=self.device,
+            {
+                "observation": self._state.clone(),
+                "model_variance": torch.zeros(*bs, n, dtype=self.dtype, device=self.device),
+                "model_mean_distance": torch.zeros(*bs, 1, dtype=self.dtype, device=self.device),
+                "done": zeros,
+                "terminated": zeros.clone(),
+                "truncated": zeros.clone(),
+            },
+            batch_size=bs,
+            device=self.device,
         )
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -116,10 +122,17 @@ class LearnedModelEnv(EnvBase):
         variance = torch.nan_to_num(pred.variance, posinf=torch.finfo(self.dtype).max)
         mean_d = torch.nan_to_num(pred.mean_distance, posinf=torch.finfo(self.dtype).max)
         return TensorDict(
-            {"observation": nxt, "reward": reward, "model_variance": variance,
-             "model_mean_distance": mean_d[:, None], "done": truncated.clone(),
-             "terminated": torch.zeros_like(truncated), "truncated": truncated},
-            batch_size=self.batch_size, device=self.device,
+            {
+                "observation": nxt,
+                "reward": reward,
+                "model_variance": variance,
+                "model_mean_distance": mean_d[:, None],
+                "done": truncated.clone(),
+                "terminated": torch.zeros_like(truncated),
+                "truncated": truncated,
+            },
+            batch_size=self.batch_size,
+            device=self.device,
         )
 
     def _set_seed(self, seed: int | None) -> None:

@@ -1,7 +1,8 @@
 """DC-motor pendulum swing-up (SPEC.md §3), batched over B independent pendulums.
 
 Symbols (SPEC.md §1, §3):
-    θ      angle from upright, rad; wrapped to [−π, π) after each control step (0 upright, ±π hanging)
+    θ      angle from upright, rad; wrapped to [−π, π) after each control step
+           (0 upright, ±π hanging)
     θ̇      angular velocity, rad/s (never wrapped)
     u      motor voltage, V, clamped to [−u_max, u_max]
     θ̈ = (m·g·l·sin θ − (b + K²/R)·θ̇ + (K/R)·u) / J
@@ -74,9 +75,7 @@ def wrap_angle(theta: torch.Tensor) -> torch.Tensor:
     return torch.remainder(theta + math.pi, 2 * math.pi) - math.pi
 
 
-def pendulum_derivative(
-    state: torch.Tensor, u: torch.Tensor, c: PendulumConstants
-) -> torch.Tensor:
+def pendulum_derivative(state: torch.Tensor, u: torch.Tensor, c: PendulumConstants) -> torch.Tensor:
     """Time derivative of (θ, θ̇).
 
     Args:
@@ -88,14 +87,16 @@ def pendulum_derivative(
         [..., 2] (θ̇ rad/s, θ̈ rad/s²).
     """
     theta, omega = state[..., 0:1], state[..., 1:2]
-    acc = (c.m * c.g * c.l * torch.sin(theta) - (c.b + c.K**2 / c.R) * omega + (c.K / c.R) * u) / c.J
+    acc = (
+        c.m * c.g * c.l * torch.sin(theta) - (c.b + c.K**2 / c.R) * omega + (c.K / c.R) * u
+    ) / c.J
     return torch.cat([omega, acc], dim=-1)
 
 
 def rk4_step(
     state: torch.Tensor, u: torch.Tensor, c: PendulumConstants, dt: float, substeps: int
 ) -> torch.Tensor:
-    """One control period of classical RK4 with ``substeps`` equal sub-steps, u held (zero-order hold).
+    """One control period of classical RK4 with ``substeps`` equal sub-steps, u held (ZOH).
 
     Args:
         state: [..., 2] (θ, θ̇) at the start of the period.
@@ -134,9 +135,7 @@ def swingup_reward(
         [..., 1] reward.
     """
     w_th, w_om, w_u = weights
-    return (
-        -w_th * next_state[..., 0:1] ** 2 - w_om * next_state[..., 1:2] ** 2 - w_u * u**2
-    )
+    return -w_th * next_state[..., 0:1] ** 2 - w_om * next_state[..., 1:2] ** 2 - w_u * u**2
 
 
 class PendulumSwingUpEnv(EnvBase):
@@ -254,8 +253,12 @@ class PendulumSwingUpEnv(EnvBase):
         obs = torch.stack([wrap_angle(self._state[:, 0]), self._state[:, 1]], dim=-1)
         zeros = torch.zeros((*self.batch_size, 1), dtype=torch.bool, device=self.device)
         return TensorDict(
-            {"observation": obs, "done": zeros, "terminated": zeros.clone(),
-             "truncated": zeros.clone()},
+            {
+                "observation": obs,
+                "done": zeros,
+                "terminated": zeros.clone(),
+                "truncated": zeros.clone(),
+            },
             batch_size=self.batch_size,
             device=self.device,
         )

@@ -50,15 +50,24 @@ def plot_fig2(out: str, meta: dict, done: list) -> str:
             ax.fill_between(x, lo, hi, color=COLORS[algo], alpha=0.2)
         one = by.get((algo, 1))
         if one is not None and one.mean is not None:
-            ax.plot([0], [one.mean], "s", mfc="none", color=COLORS[algo], label=f"{algo} P=1 (ours)")
+            ax.plot(
+                [0], [one.mean], "s", mfc="none", color=COLORS[algo], label=f"{algo} P=1 (ours)"
+            )
         paper = PAPER_FIG2[setting][algo]
         px = sorted(paper)
-        ax.plot([math.log2(p) for p in px], [paper[p][2] for p in px], "--", color=COLORS[algo],
-                alpha=0.6, label=f"{algo} (paper)")
+        ax.plot(
+            [math.log2(p) for p in px],
+            [paper[p][2] for p in px],
+            "--",
+            color=COLORS[algo],
+            alpha=0.6,
+            label=f"{algo} (paper)",
+        )
     ax.set_xlabel("log2(updates per control step)")
     ax.set_ylabel("rise time [episodes]")
-    ax.set_title(f"{meta['figure']}: {setting} setting, {len(meta['seeds'])} seeds "
-                 f"({meta['preset']})")
+    ax.set_title(
+        f"{meta['figure']}: {setting} setting, {len(meta['seeds'])} seeds ({meta['preset']})"
+    )
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return _save(fig, os.path.join(out, f"{meta['figure']}.png"))
@@ -68,18 +77,32 @@ def plot_fig3(out: str, meta: dict, done: list) -> str:
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     colors = {"actor": "tab:green", "critic": "tab:purple", "model": "tab:orange"}
     for comp in ("actor", "critic", "model"):
-        pts = sorted((c.memory, end_performance(read_curves(os.path.join(out, "cells", c.name))))
-                     for c, _ in done if c.component == comp)
+        pts = sorted(
+            (c.memory, end_performance(read_curves(os.path.join(out, "cells", c.name))))
+            for c, _ in done
+            if c.component == comp
+        )
         if pts:
             xs = [p[0] for p in pts]
             means = [p[1][0] for p in pts]
             halves = [p[1][1] or 0.0 for p in pts]
             ax.plot(xs, means, "-o", color=colors[comp], label=f"{comp} (ours)")
-            ax.fill_between(xs, [m - h for m, h in zip(means, halves)],
-                            [m + h for m, h in zip(means, halves)], color=colors[comp], alpha=0.2)
+            ax.fill_between(
+                xs,
+                [m - h for m, h in zip(means, halves, strict=False)],
+                [m + h for m, h in zip(means, halves, strict=False)],
+                color=colors[comp],
+                alpha=0.2,
+            )
         paper = PAPER_FIG3[comp]
-        ax.plot(list(paper), [v[0] for v in paper.values()], "--", color=colors[comp], alpha=0.6,
-                label=f"{comp} (paper)")
+        ax.plot(
+            list(paper),
+            [v[0] for v in paper.values()],
+            "--",
+            color=colors[comp],
+            alpha=0.6,
+            label=f"{comp} (paper)",
+        )
     ax.set_xscale("log")
     ax.set_xlabel("memory size N")
     ax.set_ylabel("greedy return, last episode")
@@ -91,7 +114,7 @@ def plot_fig3(out: str, meta: dict, done: list) -> str:
 
 def plot_learning_curves(out: str, meta: dict, done: list) -> str:
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for cell, s in done:
+    for cell, _s in done:
         c = read_curves(os.path.join(out, "cells", cell.name))
         ax.plot(range(1, c.shape[1] + 1), c.mean(0).tolist(), label=cell.name, lw=1)
     if done and done[0][1].get("threshold") is not None:

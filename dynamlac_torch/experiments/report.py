@@ -46,26 +46,39 @@ def write_report(out: str, meta: dict, done: list, figures: list[str]) -> str:
     lines.append(f"{len(done)} finished cells; summed cell wall time {wall / 60:.1f} min.")
     lines.append("")
     if fig == "fig3":
-        lines += ["Episode-20 greedy return (mean ± 95% CI half-width) of Dyna-MLAC, ±3 V, "
-                  "varying one memory at a time.", "",
-                  "| component | N | k | ours | paper | CIs overlap |", "|---|---|---|---|---|---|"]
-        for cell, s in done:
+        lines += [
+            "Episode-20 greedy return (mean ± 95% CI half-width) of Dyna-MLAC, ±3 V, "
+            "varying one memory at a time.",
+            "",
+            "| component | N | k | ours | paper | CIs overlap |",
+            "|---|---|---|---|---|---|",
+        ]
+        for cell, _ in done:
             curves = read_curves(os.path.join(out, "cells", cell.name))
             mean, half, n = end_performance(curves)
-            ours = f"{mean:.0f} ± {half:.0f} (n={n}, episode {curves.shape[1]})" if half else f"{mean:.0f}"
+            ours = (
+                f"{mean:.0f} ± {half:.0f} (n={n}, episode {curves.shape[1]})"
+                if half
+                else f"{mean:.0f}"
+            )
             pm, ph = PAPER_FIG3[cell.component][cell.memory]
             k = dict(cell.overrides)[f"{cell.component}_k"]
             ov = _overlap(mean - (half or 0), mean + (half or 0), pm - ph, pm + ph)
-            lines.append(f"| {cell.component} | {cell.memory} | {k} | {ours} | {pm} ± {ph} | {ov} |")
+            lines.append(
+                f"| {cell.component} | {cell.memory} | {k} | {ours} | {pm} ± {ph} | {ov} |"
+            )
     else:
         thr = done[0][1]["threshold"] if done else None
-        lines += [f"Rise time in learning episodes (threshold {thr}); mean [95% CI] (converged/runs). "
-                  "`first_above` is the published figures' rule; the paper's numbers are "
-                  "`first_above` (32 runs hard, 40 normal). The P = 1 paper entry of Dyna is the "
-                  "SAC/MLAC value; our genuine P = 1 Dyna runs have no published counterpart.", "",
-                  "| algorithm | P | episodes | ours first_above | paper | CIs overlap | "
-                  "ours k_in_a_row (3) | ours first ≥ thr−100 | wall [s] |",
-                  "|---|---|---|---|---|---|---|---|---|"]
+        lines += [
+            f"Rise time in learning episodes (threshold {thr}); mean [95% CI] (converged/runs). "
+            "`first_above` is the published figures' rule; the paper's numbers are "
+            "`first_above` (32 runs hard, 40 normal). The P = 1 paper entry of Dyna is the "
+            "SAC/MLAC value; our genuine P = 1 Dyna runs have no published counterpart.",
+            "",
+            "| algorithm | P | episodes | ours first_above | paper | CIs overlap | "
+            "ours k_in_a_row (3) | ours first ≥ thr−100 | wall [s] |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
         for cell, s in done:
             st = {r: CellStats(**s["stats"][r]) for r in s["stats"]}
             fa = st["first_above"]
@@ -76,7 +89,8 @@ def write_report(out: str, meta: dict, done: list, figures: list[str]) -> str:
             lines.append(
                 f"| {cell.algorithm} | {P} | {cell.episodes} | {fa.format()} | {ptxt} | {ov} | "
                 f"{st['k_in_a_row'].format()} | {st['first_above_relaxed'].format()} | "
-                f"{s['wall_time_s']:.0f} |")
+                f"{s['wall_time_s']:.0f} |"
+            )
     if figures:
         lines += ["", *[f"![{os.path.basename(f)}]({os.path.basename(f)})" for f in figures]]
     text = "\n".join(lines) + "\n"

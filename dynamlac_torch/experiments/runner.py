@@ -15,6 +15,7 @@ Rerunning on the same directory resumes from the checkpoint (or returns the fini
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import math
@@ -73,7 +74,9 @@ class RunConfig:
         object.__setattr__(self, "seeds", seeds)
         if self.planning_steps is not None:
             if preset.planner is None:
-                raise ValueError(f"planning_steps applies to the Dyna algorithms, not {preset.name}")
+                raise ValueError(
+                    f"planning_steps applies to the Dyna algorithms, not {preset.name}"
+                )
             check_int("planning_steps", self.planning_steps, 1)
         check_int("rise_k", self.rise_k, 1)
         self.preset()  # validates the overrides (LearnerParams checks every field)
@@ -177,6 +180,10 @@ def load_summary(out_dir: str) -> dict | None:
         with open(path) as f:
             summary = json.load(f)
         complete = summary["finished"] is True and summary["config"]["episodes"] >= 1
+        # The curves must be the ones the summary was computed from (a truncated or edited
+        # curves.csv is detected and the run recomputed, never silently used).
+        with open(os.path.join(out_dir, "curves.csv"), "rb") as f:
+            complete = complete and hashlib.sha256(f.read()).hexdigest() == summary["curves_sha256"]
     except (OSError, ValueError, KeyError, TypeError):
         return None
     return summary if complete else None
@@ -198,8 +205,7 @@ def _check_config(out_dir: str, config: RunConfig) -> None:
     atomic_write_text(path, json.dumps(config.to_dict(), indent=2) + "\n")
 
 
-def run(config: RunConfig, out_dir: str, *, progress: bool = False,
-        on_episode=None) -> dict:
+def run(config: RunConfig, out_dir: str, *, progress: bool = False, on_episode=None) -> dict:
     """Train (or resume, or return) the run of ``config`` in ``out_dir``; returns its summary."""
     os.makedirs(out_dir, exist_ok=True)
     _check_config(out_dir, config)
@@ -211,6 +217,8 @@ def run(config: RunConfig, out_dir: str, *, progress: bool = False,
     if os.path.exists(ckpt_path):
         try:
             state = torch.load(ckpt_path, weights_only=False)
+            if state["config"] != config.to_dict():
+                state = None
         except Exception:  # a corrupt checkpoint is recomputed, never used
             state = None
     episodes_done = 0 if state is None else int(state["episodes_done"])
@@ -220,9 +228,15 @@ def run(config: RunConfig, out_dir: str, *, progress: bool = False,
     B = len(config.seeds)
     trainer: LLRActorCriticTrainer | None = None
     if remaining > 0:
-        trainer = make_trainer(config.preset(), B, list(config.seeds), setting=config.setting,
-                               episodes=remaining, progress_bar=progress,
-                               stop_when_converged=config.stop_when_converged)
+        trainer = make_trainer(
+            config.preset(),
+            B,
+            list(config.seeds),
+            setting=config.setting,
+            episodes=remaining,
+            progress_bar=progress,
+            stop_when_converged=config.stop_when_converged,
+        )
         if state is not None:
             trainer.learner.load_state_dict(state["learner"])
             if trainer.planner_hook is not None:
@@ -232,14 +246,17 @@ def run(config: RunConfig, out_dir: str, *, progress: bool = False,
 
         def save() -> None:
             hook = trainer.planner_hook
-            _atomic_torch_save({
-                "episodes_done": trainer.evaluator.episodes,
-                "learner": trainer.learner.state_dict(),
-                "planner": None if hook is None else hook.state_dict(),
-                "curves": trainer.evaluator.curves,
-                "wall_time": wall_before + time.time() - t0,
-                "config": config.to_dict(),
-            }, ckpt_path)
+            _atomic_torch_save(
+                {
+                    "episodes_done": trainer.evaluator.episodes,
+                    "learner": trainer.learner.state_dict(),
+                    "planner": None if hook is None else hook.state_dict(),
+                    "curves": trainer.evaluator.curves,
+                    "wall_time": wall_before + time.time() - t0,
+                    "config": config.to_dict(),
+                },
+                ckpt_path,
+            )
             if on_episode is not None:
                 on_episode(trainer.evaluator.episodes)
 
@@ -249,18 +266,30 @@ def run(config: RunConfig, out_dir: str, *, progress: bool = False,
         wall = wall_before + time.time() - t0
     else:
         curves, wall = prev_curves, wall_before
-    summary = {"config": config.to_dict(), "episodes_done": int(curves.shape[1]),
-               "finished": True, "wall_time_s": wall}
+    summary = {
+        "config": config.to_dict(),
+        "episodes_done": int(curves.shape[1]),
+        "finished": True,
+        "wall_time_s": wall,
+    }
     summary.update(summarize_curves(curves, config))
     if trainer is not None and trainer.planner_hook is not None:
         p = trainer.planner_hook.planner
-        summary["planning"] = {"updates": p.updates, "skipped": p.skipped.tolist(),
-                               "restarts": p.restarts.tolist()}
+        summary["planning"] = {
+            "updates": p.updates,
+            "skipped": p.skipped.tolist(),
+            "restarts": p.restarts.tolist(),
+        }
     elif state is not None and state.get("planner") is not None:
         p = state["planner"]["planner"]
-        summary["planning"] = {"updates": p["updates"], "skipped": p["skipped"].tolist(),
-                               "restarts": p["restarts"].tolist()}
-    atomic_write_text(os.path.join(out_dir, "curves.csv"), curves_csv(curves, config.seeds))
+        summary["planning"] = {
+            "updates": p["updates"],
+            "skipped": p["skipped"].tolist(),
+            "restarts": p["restarts"].tolist(),
+        }
+    text = curves_csv(curves, config.seeds)
+    summary["curves_sha256"] = hashlib.sha256(text.encode()).hexdigest()
+    atomic_write_text(os.path.join(out_dir, "curves.csv"), text)
     atomic_write_text(os.path.join(out_dir, "summary.json"), json.dumps(summary, indent=2) + "\n")
     return summary
 

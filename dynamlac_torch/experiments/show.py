@@ -26,8 +26,14 @@ def load_learner(run_dir: str) -> tuple[ActorCriticLearner, RunConfig]:
     state = torch.load(path, weights_only=False)
     preset = config.preset()
     u_max = SETTINGS[config.setting]["u_max"]
-    learner = ActorCriticLearner(len(config.seeds), preset.rule, preset.learner,
-                                 list(config.seeds), u_max=u_max, use_model=preset.uses_model)
+    learner = ActorCriticLearner(
+        len(config.seeds),
+        preset.rule,
+        preset.learner,
+        list(config.seeds),
+        u_max=u_max,
+        use_model=preset.uses_model,
+    )
     learner.load_state_dict(state["learner"])
     return learner, config
 
@@ -42,8 +48,9 @@ def greedy_trajectory(learner: ActorCriticLearner, u_max: float) -> torch.Tensor
     return torch.cat([td["observation"][:, :1], td["next", "observation"]], dim=1)
 
 
-def show(run_dir: str, *, learner_index: int = 0, out_dir: str | None = None,
-         resolution: int = 81) -> list[str]:
+def show(
+    run_dir: str, *, learner_index: int = 0, out_dir: str | None = None, resolution: int = 81
+) -> list[str]:
     """Write ``value_policy.png`` and ``swingup.gif`` for one learner of a run; returns paths."""
     import matplotlib
 
@@ -67,16 +74,20 @@ def show(run_dir: str, *, learner_index: int = 0, out_dir: str | None = None,
     ret = greedy_returns(learner, __import__("dynamlac_torch").PendulumSwingUpEnv(B, u_max), 100)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     ext = [-math.pi, math.pi, om[0].item(), om[-1].item()]
-    for ax, data, title, cmap in ((axes[0], V, "value V(θ, θ̇)", "viridis"),
-                                  (axes[1], pi, "policy π(θ, θ̇) [V]", "coolwarm")):
+    for ax, data, title, cmap in (
+        (axes[0], V, "value V(θ, θ̇)", "viridis"),
+        (axes[1], pi, "policy π(θ, θ̇) [V]", "coolwarm"),
+    ):
         im = ax.imshow(data.numpy(), origin="lower", extent=ext, aspect="auto", cmap=cmap)
         fig.colorbar(im, ax=ax)
         ax.plot(traj[:, 0].numpy(), traj[:, 1].numpy(), "k.", ms=2)
         ax.set_xlabel("θ [rad] (0 = upright)")
         ax.set_ylabel("θ̇ [rad/s]")
         ax.set_title(title)
-    fig.suptitle(f"{config.algorithm}, {config.setting}, seed {config.seeds[learner_index]}: "
-                 f"greedy return {ret[learner_index]:.0f}")
+    fig.suptitle(
+        f"{config.algorithm}, {config.setting}, seed {config.seeds[learner_index]}: "
+        f"greedy return {ret[learner_index]:.0f}"
+    )
     png = os.path.join(out_dir, "value_policy.png")
     fig.savefig(png + ".tmp.png", dpi=110, bbox_inches="tight")
     plt.close(fig)

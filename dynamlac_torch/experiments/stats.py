@@ -63,7 +63,8 @@ class CellStats:
             return f"never ({self.n_converged}/{self.n_runs})"
         if self.ci_low is None:
             return f"{self.mean:.1f} ({self.n_converged}/{self.n_runs})"
-        return f"{self.mean:.1f} [{self.ci_low:.1f}, {self.ci_high:.1f}] ({self.n_converged}/{self.n_runs})"
+        ci = f"[{self.ci_low:.1f}, {self.ci_high:.1f}]"
+        return f"{self.mean:.1f} {ci} ({self.n_converged}/{self.n_runs})"
 
 
 def cell_stats(rise_times) -> CellStats:

@@ -30,8 +30,14 @@ __all__ = ["aggregate", "cell_config", "load_cells", "run_sweep"]
 
 
 def cell_config(cell: Cell, seeds: list[int]) -> RunConfig:
-    return RunConfig(cell.algorithm, cell.setting, cell.episodes, tuple(seeds),
-                     cell.planning_steps, dict(cell.overrides))
+    return RunConfig(
+        cell.algorithm,
+        cell.setting,
+        cell.episodes,
+        tuple(seeds),
+        cell.planning_steps,
+        dict(cell.overrides),
+    )
 
 
 def _run_cell(config: dict, out_dir: str) -> tuple[str, float]:
@@ -55,8 +61,17 @@ def _check_sweep(out: str, meta: dict) -> None:
     atomic_write_text(path, json.dumps(meta, indent=2) + "\n")
 
 
-def run_sweep(figure: str, out: str, *, preset: str = "quick", seeds: int = 4, seed0: int = 0,
-              jobs: int = 2, progress: bool = True, cells: list[Cell] | None = None) -> dict:
+def run_sweep(
+    figure: str,
+    out: str,
+    *,
+    preset: str = "quick",
+    seeds: int = 4,
+    seed0: int = 0,
+    jobs: int = 2,
+    progress: bool = True,
+    cells: list[Cell] | None = None,
+) -> dict:
     """Run (or finish) every cell of ``figure`` and write the table, report and figures.
 
     Args:
@@ -73,8 +88,15 @@ def run_sweep(figure: str, out: str, *, preset: str = "quick", seeds: int = 4, s
     cells = figure_cells(figure, preset) if cells is None else list(cells)
     seed_list = list(range(seed0, seed0 + seeds))
     os.makedirs(os.path.join(out, "cells"), exist_ok=True)
-    _check_sweep(out, {"figure": figure, "preset": preset, "seeds": seed_list,
-                       "cells": [c.to_dict() for c in cells]})
+    _check_sweep(
+        out,
+        {
+            "figure": figure,
+            "preset": preset,
+            "seeds": seed_list,
+            "cells": [c.to_dict() for c in cells],
+        },
+    )
     todo = []
     for cell in cells:
         d = os.path.join(out, "cells", cell.name)
@@ -95,8 +117,9 @@ def run_sweep(figure: str, out: str, *, preset: str = "quick", seeds: int = 4, s
         else:
             ctx = mp.get_context("spawn")
             # A fresh process per cell: nothing (memory included) carries over between cells.
-            with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx,
-                                     max_tasks_per_child=1) as pool:
+            with ProcessPoolExecutor(
+                max_workers=jobs, mp_context=ctx, max_tasks_per_child=1
+            ) as pool:
                 futures = [pool.submit(_run_cell, cfg, d) for cfg, d in todo]
                 for fut in as_completed(futures):
                     fut.result()
@@ -131,16 +154,40 @@ def aggregate(out: str) -> dict:
     meta, done = load_cells(out)
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow(["cell", "algorithm", "setting", "planning_steps", "component", "memory",
-                "episodes", "learner", "seed", *RULES, "final_return"])
+    w.writerow(
+        [
+            "cell",
+            "algorithm",
+            "setting",
+            "planning_steps",
+            "component",
+            "memory",
+            "episodes",
+            "learner",
+            "seed",
+            *RULES,
+            "final_return",
+        ]
+    )
     for cell, s in done:
         rt = s["rise_times"]
         curves = read_curves(os.path.join(out, "cells", cell.name))
         for b, seed in enumerate(s["config"]["seeds"]):
-            w.writerow([cell.name, cell.algorithm, cell.setting, cell.planning_steps or "",
-                        cell.component or "", cell.memory or "", cell.episodes, b, seed,
-                        *["" if rt[r][b] is None else rt[r][b] for r in RULES],
-                        repr(float(curves[b, -1]))])
+            w.writerow(
+                [
+                    cell.name,
+                    cell.algorithm,
+                    cell.setting,
+                    cell.planning_steps or "",
+                    cell.component or "",
+                    cell.memory or "",
+                    cell.episodes,
+                    b,
+                    seed,
+                    *["" if rt[r][b] is None else rt[r][b] for r in RULES],
+                    repr(float(curves[b, -1])),
+                ]
+            )
     atomic_write_text(os.path.join(out, "rise_times.csv"), buf.getvalue())
     figures = []
     try:
@@ -151,5 +198,9 @@ def aggregate(out: str) -> dict:
         pass
     write_report(out, meta, done, figures)
     total = sum(s["wall_time_s"] for _, s in done)
-    return {"cells": len(done), "expected": len(meta["cells"]),
-            "cell_wall_time_s": total if not math.isnan(total) else None, "figures": figures}
+    return {
+        "cells": len(done),
+        "expected": len(meta["cells"]),
+        "cell_wall_time_s": total if not math.isnan(total) else None,
+        "figures": figures,
+    }

@@ -50,8 +50,11 @@ class DynaPlanningHook(TrainerHookBase):
         }
 
     def state_dict(self) -> dict[str, Any]:
-        return {"planner": self.planner.state_dict(), "calls": self.calls,
-                "updates_per_step": self.updates_per_step}
+        return {
+            "planner": self.planner.state_dict(),
+            "calls": self.calls,
+            "updates_per_step": self.updates_per_step,
+        }
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         self.planner.load_state_dict(state_dict["planner"])

@@ -23,7 +23,7 @@ def converged_rule(threshold: float, k: int = 3) -> Callable[[torch.Tensor], boo
         above = curves >= threshold
         if not bool(above.any(dim=1).all()) or curves.shape[1] < k:
             return False
-        windows = above.unfold(1, k, 1).all(dim=-1)      # [B, E − k + 1]
+        windows = above.unfold(1, k, 1).all(dim=-1)  # [B, E − k + 1]
         return bool(windows.any(dim=1).all())
 
     return rule
@@ -54,8 +54,13 @@ class GreedyEvaluationHook(TrainerHookBase):
             asked to stop after this episode (e.g. :func:`converged_rule`).
     """
 
-    def __init__(self, learner: ActorCriticLearner, env: EnvBase, max_steps: int,
-                 stop_rule: Callable[[torch.Tensor], bool] | None = None) -> None:
+    def __init__(
+        self,
+        learner: ActorCriticLearner,
+        env: EnvBase,
+        max_steps: int,
+        stop_rule: Callable[[torch.Tensor], bool] | None = None,
+    ) -> None:
         self.learner = learner
         self.env = env
         self.max_steps = max_steps

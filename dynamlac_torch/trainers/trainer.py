@@ -28,8 +28,10 @@ from .evaluation import GreedyEvaluationHook, converged_rule
 __all__ = ["LearnerStepper", "LearnerUpdate", "LLRActorCriticTrainer", "make_trainer", "SETTINGS"]
 
 #: The paper's two settings: action bound (V) and rise-time threshold on the greedy return.
-SETTINGS = {"hard": {"u_max": 1.5, "threshold": -1700.0},
-            "normal": {"u_max": 3.0, "threshold": -1000.0}}
+SETTINGS = {
+    "hard": {"u_max": 1.5, "threshold": -1700.0},
+    "normal": {"u_max": 3.0, "threshold": -1000.0},
+}
 
 
 class LearnerUpdate(nn.Module):
@@ -64,8 +66,12 @@ class LearnerUpdate(nn.Module):
         for t in range(batch.shape[1]):
             step = batch[:, t]
             out = self.learner.update(
-                step["observation"], step["action"], step["exploration_noise"],
-                step["next", "reward"], step["next", "observation"], step["next", "done"],
+                step["observation"],
+                step["action"],
+                step["exploration_noise"],
+                step["next", "reward"],
+                step["next", "observation"],
+                step["next", "done"],
             )
             td_err, act = out["td_error"], out["actor_step"]
         return TensorDict(
@@ -117,7 +123,9 @@ class LLRActorCriticTrainer(Trainer):
         check_int("episodes", episodes, 1)
         B = learner.num_learners
         if tuple(env.batch_size) != (B,):
-            raise ValueError(f"env batch_size must be [num_learners]=[{B}], got {list(env.batch_size)}")
+            raise ValueError(
+                f"env batch_size must be [num_learners]=[{B}], got {list(env.batch_size)}"
+            )
         max_steps = getattr(env, "max_steps", None) if max_steps is None else max_steps
         if max_steps is None:
             raise ValueError("max_steps is required for an env without a max_steps attribute")
@@ -126,20 +134,36 @@ class LLRActorCriticTrainer(Trainer):
             if not isinstance(env, PendulumSwingUpEnv):
                 raise ValueError("eval_env is required for envs other than PendulumSwingUpEnv")
             eval_env = PendulumSwingUpEnv(
-                B, env.u_max, dt=env.dt, substeps=env.substeps, max_steps=env.max_steps,
-                reward_weights=env.reward_weights, dtype=env.dtype, device=env.device,
+                B,
+                env.u_max,
+                dt=env.dt,
+                substeps=env.substeps,
+                max_steps=env.max_steps,
+                reward_weights=env.reward_weights,
+                dtype=env.dtype,
+                device=env.device,
                 **vars(env.constants),
             )
         total = B * max_steps * episodes
         collector = Collector(
-            env, learner.policy_module(), frames_per_batch=B, total_frames=total,
+            env,
+            learner.policy_module(),
+            frames_per_batch=B,
+            total_frames=total,
             auto_register_policy_transforms=False,
         )
         super().__init__(
-            collector=collector, total_frames=total, frame_skip=1, optim_steps_per_batch=1,
-            loss_module=LearnerUpdate(learner), optimizer=None,
-            optimization_stepper=LearnerStepper(), logger=logger, progress_bar=progress_bar,
-            log_interval=log_interval, **trainer_kwargs,
+            collector=collector,
+            total_frames=total,
+            frame_skip=1,
+            optim_steps_per_batch=1,
+            loss_module=LearnerUpdate(learner),
+            optimizer=None,
+            optimization_stepper=LearnerStepper(),
+            logger=logger,
+            progress_bar=progress_bar,
+            log_interval=log_interval,
+            **trainer_kwargs,
         )
         self.learner = learner
         self.episodes = episodes
@@ -192,20 +216,29 @@ def make_trainer(
     if planning_steps is not None:
         preset = preset.with_planning_steps(planning_steps)
     u_max = SETTINGS[setting]["u_max"]
-    env = PendulumSwingUpEnv(num_learners, u_max, dtype=dtype, device=device,
-                             **(env_kwargs or {}))
+    env = PendulumSwingUpEnv(num_learners, u_max, dtype=dtype, device=device, **(env_kwargs or {}))
     learner = ActorCriticLearner(
-        num_learners, preset.rule, preset.learner, seeds, u_max=u_max,
-        use_model=preset.uses_model, dtype=dtype, device=device,
+        num_learners,
+        preset.rule,
+        preset.learner,
+        seeds,
+        u_max=u_max,
+        use_model=preset.uses_model,
+        dtype=dtype,
+        device=device,
     )
     hook = None
     if preset.planner is not None:
         from ..planning import DynaPlanner
         from .dyna import DynaPlanningHook
 
-        planner = DynaPlanner(learner, preset.planner, reward_fn=env_reward_fn(env),
-                              observation_low=env.observation_low,
-                              observation_high=env.observation_high)
+        planner = DynaPlanner(
+            learner,
+            preset.planner,
+            reward_fn=env_reward_fn(env),
+            observation_low=env.observation_low,
+            observation_high=env.observation_high,
+        )
         hook = DynaPlanningHook(planner, preset.planner.planning_steps)
     if stop_when_converged:
         # A resumed run's evaluator holds the whole curve, so the rule always sees all of it.
