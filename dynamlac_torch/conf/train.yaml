@@ -1,0 +1,15 @@
+# Entry point config of `python -m dynamlac_torch.train`.
+#   python -m dynamlac_torch.train trainers=dyna_mlac envs=pendulum_hard trainer.updates_per_step=64
+defaults:
+  - trainers: dyna_mlac
+  - envs: pendulum_hard
+  - _self_
+
+trainer:
+  episodes: 20
+  env:
+    num_envs: 4        # learners in the batch (seeds seed0 .. seed0 + num_envs - 1)
+
+hydra:
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
