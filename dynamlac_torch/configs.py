@@ -25,9 +25,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+import torchrl.trainers.algorithms.configs  # noqa: F401  (registers torchrl's groups)
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
-import torchrl.trainers.algorithms.configs  # noqa: F401  (registers torchrl's groups)
 from torchrl.trainers.algorithms.configs.envs import EnvConfig
 from torchrl.trainers.algorithms.configs.hooks import HookConfig
 from torchrl.trainers.algorithms.configs.modules import NetworkConfig
@@ -111,12 +111,27 @@ class LLRActorCriticTrainerConfig(TrainerConfig):
     rule: str = "sac"
     episodes: int = 100
     seed0: int = 0
-    actor: Any = field(default_factory=lambda: {"_target_": "dynamlac_torch.configs.LLRSpec",
-                                                "capacity": 2000, "k": 10})
-    critic: Any = field(default_factory=lambda: {"_target_": "dynamlac_torch.configs.LLRSpec",
-                                                 "capacity": 2000, "k": 20})
-    model: Any = field(default_factory=lambda: {"_target_": "dynamlac_torch.configs.LLRSpec",
-                                                "capacity": 100, "k": 10})
+    actor: Any = field(
+        default_factory=lambda: {
+            "_target_": "dynamlac_torch.configs.LLRSpec",
+            "capacity": 2000,
+            "k": 10,
+        }
+    )
+    critic: Any = field(
+        default_factory=lambda: {
+            "_target_": "dynamlac_torch.configs.LLRSpec",
+            "capacity": 2000,
+            "k": 20,
+        }
+    )
+    model: Any = field(
+        default_factory=lambda: {
+            "_target_": "dynamlac_torch.configs.LLRSpec",
+            "capacity": 100,
+            "k": 10,
+        }
+    )
     actor_lr: float = 0.03
     critic_lr: float = 0.2
     gamma: float = 0.97
@@ -164,14 +179,29 @@ def make_llr_trainer(
     critic = critic or LLRSpec(2000, 20)
     model = model or LLRSpec(100, 10)
     params = LearnerParams(
-        actor_memory=actor.capacity, actor_k=actor.k, critic_memory=critic.capacity,
-        critic_k=critic.k, model_memory=model.capacity, model_k=model.k, actor_lr=actor_lr,
-        critic_lr=critic_lr, gamma=gamma, lambda_=lambda_, sigma=sigma,
+        actor_memory=actor.capacity,
+        actor_k=actor.k,
+        critic_memory=critic.capacity,
+        critic_k=critic.k,
+        model_memory=model.capacity,
+        model_k=model.k,
+        actor_lr=actor_lr,
+        critic_lr=critic_lr,
+        gamma=gamma,
+        lambda_=lambda_,
+        sigma=sigma,
         mlac_variant=mlac_variant,
     )
     B = env.batch_size[0]
-    learner = ActorCriticLearner(B, rule, params, list(range(seed0, seed0 + B)), u_max=env.u_max,
-                                 use_model=rule == "mlac" or dyna is not None, dtype=env.dtype)
+    learner = ActorCriticLearner(
+        B,
+        rule,
+        params,
+        list(range(seed0, seed0 + B)),
+        u_max=env.u_max,
+        use_model=rule == "mlac" or dyna is not None,
+        dtype=env.dtype,
+    )
     hook = None
     if dyna is None and updates_per_step is not None:
         raise ValueError("updates_per_step applies to the Dyna trainers only")
@@ -180,11 +210,19 @@ def make_llr_trainer(
             dyna = PlannerParams(**dict(dyna))
         if updates_per_step is not None:
             dyna = replace(dyna, planning_steps=int(updates_per_step))
-        planner = DynaPlanner(learner, dyna, env_reward_fn(env), env.observation_low,
-                              env.observation_high)
+        planner = DynaPlanner(
+            learner, dyna, env_reward_fn(env), env.observation_low, env.observation_high
+        )
         hook = DynaPlanningHook(planner, dyna.planning_steps)
-    return LLRActorCriticTrainer(learner, env, episodes, planner_hook=hook, logger=logger,
-                                 progress_bar=progress_bar, log_interval=log_interval)
+    return LLRActorCriticTrainer(
+        learner,
+        env,
+        episodes,
+        planner_hook=hook,
+        logger=logger,
+        progress_bar=progress_bar,
+        log_interval=log_interval,
+    )
 
 
 def register_configs(cs: ConfigStore | None = None) -> None:
@@ -194,10 +232,14 @@ def register_configs(cs: ConfigStore | None = None) -> None:
     dyna = DynaPlanningHookConfig()
     cs.store(group="trainer", name="standard_ac", node=base(rule="sac", critic_lr=0.2))
     cs.store(group="trainer", name="mlac", node=base(rule="mlac", critic_lr=0.3))
-    cs.store(group="trainer", name="dyna_standard_ac",
-             node=base(rule="sac", critic_lr=0.2, dyna=replace(dyna)))
-    cs.store(group="trainer", name="dyna_mlac",
-             node=base(rule="mlac", critic_lr=0.3, dyna=replace(dyna)))
+    cs.store(
+        group="trainer",
+        name="dyna_standard_ac",
+        node=base(rule="sac", critic_lr=0.2, dyna=replace(dyna)),
+    )
+    cs.store(
+        group="trainer", name="dyna_mlac", node=base(rule="mlac", critic_lr=0.3, dyna=replace(dyna))
+    )
     cs.store(group="env", name="pendulum_swingup", node=PendulumSwingUpEnvConfig())
     cs.store(group="env", name="pendulum_swingup_hard", node=PendulumSwingUpEnvConfig(u_max=1.5))
     cs.store(group="network", name="llr", node=LLRConfig)

@@ -25,8 +25,11 @@ def main(cfg: DictConfig) -> None:
     trainer = hydra.utils.instantiate(cfg.trainer)
     trainer.train()
     curves = trainer.learning_curves
-    result = {"episodes": curves.shape[1], "final_mean_return": curves[:, -1].mean().item(),
-              "curves": curves.tolist()}
+    result = {
+        "episodes": curves.shape[1],
+        "final_mean_return": curves[:, -1].mean().item(),
+        "curves": curves.tolist(),
+    }
     out_dir = HydraConfig.get().runtime.output_dir
     with open(os.path.join(out_dir, "curves.json"), "w") as f:
         json.dump(result, f)

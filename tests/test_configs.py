@@ -23,25 +23,32 @@ def _compose(overrides, config_dir=CONF, name="train"):
 
 @pytest.mark.parametrize(
     "preset, rule, dyna",
-    [("standard_ac", "sac", False), ("mlac", "mlac", False), ("dyna_standard_ac", "sac", True),
-     ("dyna_mlac", "mlac", True)],
+    [
+        ("standard_ac", "sac", False),
+        ("mlac", "mlac", False),
+        ("dyna_standard_ac", "sac", True),
+        ("dyna_mlac", "mlac", True),
+    ],
 )
 def test_presets_instantiate_and_train(preset, rule, dyna):
-    cfg = _compose([f"trainers={preset}", "envs=pendulum_hard", "trainer.env.num_envs=2",
-                    "trainer.episodes=2"] + (["trainer.updates_per_step=2"] if dyna else []))
+    cfg = _compose(
+        [f"trainers={preset}", "envs=pendulum_hard", "trainer.env.num_envs=2", "trainer.episodes=2"]
+        + (["trainer.updates_per_step=2"] if dyna else [])
+    )
     trainer = instantiate(cfg.trainer)
     assert isinstance(trainer, LLRActorCriticTrainer)
     assert trainer.learner.rule == rule and trainer.learner.u_max == 1.5
     assert (trainer.planner_hook is not None) == dyna
     if dyna:
         assert trainer.planner_hook.updates_per_step == 2
-    trainer.train()                                     # 2 learners × 200 steps = 400 frames
+    trainer.train()  # 2 learners × 200 steps = 400 frames
     assert trainer.collected_frames == 400 and trainer.learning_curves.shape == (2, 2)
 
 
 def test_table_one_parameters_and_overrides():
-    cfg = _compose(["trainers=mlac", "trainer.env.num_envs=3", "trainer.critic.k=15",
-                    "trainer.seed0=10"])
+    cfg = _compose(
+        ["trainers=mlac", "trainer.env.num_envs=3", "trainer.critic.k=15", "trainer.seed0=10"]
+    )
     trainer = instantiate(cfg.trainer)
     p = trainer.learner.params
     assert (p.critic_lr, p.actor_lr, p.critic_memory, p.critic_k) == (0.3, 0.03, 2000, 15)
@@ -79,14 +86,38 @@ def test_bad_values_named():
 
 def test_entry_point_help_and_run(tmp_path):
     env = dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    out = subprocess.run([sys.executable, "-m", "dynamlac_torch.train", "--help"], env=env,
-                         capture_output=True, text=True, check=True).stdout
-    for name in ("standard_ac", "dyna_mlac", "pendulum_swingup", "dyna_planning", "trainers:",
-                 "envs: pendulum_hard, pendulum_normal"):
+    out = subprocess.run(
+        [sys.executable, "-m", "dynamlac_torch.train", "--help"],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    for name in (
+        "standard_ac",
+        "dyna_mlac",
+        "pendulum_swingup",
+        "dyna_planning",
+        "trainers:",
+        "envs: pendulum_hard, pendulum_normal",
+    ):
         assert name in out, name
     res = subprocess.run(
-        [sys.executable, "-m", "dynamlac_torch.train", "trainers=dyna_mlac", "envs=pendulum_hard",
-         "trainer.updates_per_step=2", "trainer.episodes=1", "trainer.env.num_envs=2",
-         f"hydra.run.dir={tmp_path}"], env=env, capture_output=True, text=True, check=True)
+        [
+            sys.executable,
+            "-m",
+            "dynamlac_torch.train",
+            "trainers=dyna_mlac",
+            "envs=pendulum_hard",
+            "trainer.updates_per_step=2",
+            "trainer.episodes=1",
+            "trainer.env.num_envs=2",
+            f"hydra.run.dir={tmp_path}",
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     assert '"episodes": 1' in res.stdout
     assert (tmp_path / "curves.json").exists()
