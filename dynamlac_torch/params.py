@@ -85,7 +85,7 @@ class LearnerParams:
     mlac_variant: str = "costa"
     """MLAC gradient: "costa" (paper eq. (8), default) or "grondman" (Grondman et al. 2012)."""
     grondman_saturation: float = 0.92
-    """Grondman variant: g ← 0 when |π(s)| > this·u_max."""
+    """Grondman variant: g ← 0 when abs(π(s)) > this·u_max."""
     actor_insert: str = "executed"
     """Actor write: "executed" (reference: store the explored action, then +Δ) or "paper"."""
     reference_episode_end: bool = False

@@ -125,7 +125,7 @@ class MLACGradient:
     Attributes:
         g: [B, 1] return units per volt.
         prediction: the model's answer at (s_n, u) (ŝ' and the trust diagnostics).
-        critic_query: the critic's answer at [ŝ', *extra] ([B, 1 + M, n] queries).
+        critic_query: the critic's answer at ŝ' and the extra points ([B, 1 + M, n] queries).
     """
 
     g: torch.Tensor
@@ -185,7 +185,7 @@ def mlac_actor_update(
     ``"costa"`` (default, paper eq. (8)): Δ = α·g with g at the executed action a, the critic at
     the predicted ŝ' (``gradient`` may carry it, computed before the model write).
     ``"grondman"``: u_π = π(s); g = γ·∂V/∂s(ŝ'_π)·∂ŝ'/∂u(s, u_π) − 2·w_u·u_π, zeroed where
-    |u_π| > saturation·u_max; the write still stores the executed a.
+    abs(u_π) > saturation·u_max; the write still stores the executed a.
     """
     if query is None:
         query = actor.llr.query(s_n, validate=False)

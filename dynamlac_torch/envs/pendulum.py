@@ -1,11 +1,12 @@
 """DC-motor pendulum swing-up (SPEC.md §3), batched over B independent pendulums.
 
 Symbols (SPEC.md §1, §3):
-    θ      angle from upright, rad; wrapped to [−π, π) after each control step
-           (0 upright, ±π hanging)
-    θ̇      angular velocity, rad/s (never wrapped)
-    u      motor voltage, V, clamped to [−u_max, u_max]
-    θ̈ = (m·g·l·sin θ − (b + K²/R)·θ̇ + (K/R)·u) / J
+
+* θ — angle from upright, rad; wrapped to [−π, π) after each control step (0 upright, ±π
+  hanging);
+* θ̇ — angular velocity, rad/s (never wrapped);
+* u — motor voltage, V, clamped to [−u_max, u_max];
+* θ̈ = (m·g·l·sin θ − (b + K²/R)·θ̇ + (K/R)·u) / J.
 
 The physics is a set of pure tensor functions (:func:`pendulum_derivative`, :func:`rk4_step`,
 :func:`swingup_reward`, :func:`wrap_angle`); :class:`PendulumSwingUpEnv` is a thin stateful

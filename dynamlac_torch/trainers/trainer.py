@@ -38,7 +38,7 @@ class LearnerUpdate(nn.Module):
     """The Trainer's ``loss_module``: applies the learners' real update to a collected batch.
 
     Input: a batch [B, T] of transitions (T = 1 with the default collector); each time step is
-    applied in order. Output: a TensorDict of scalar metrics (mean |δ|, mean |Δ|).
+    applied in order. Output: a TensorDict of scalar metrics (mean abs(δ), mean abs(Δ)).
     The sub-modules are named as torchrl's conventions expect (``actor_network``,
     ``value_network``, ``model_network``) so that checkpoints and weight maps find them.
     """
