@@ -1,5 +1,8 @@
-"""Turn the measurement files (per-learner learning curves of 32-seed runs) into the rst table
-of docs/reproduction.rst:  python docs/results/measurements/table.py > docs/results/fig2a_partial.rst"""
+"""Turn the measurement files (per-learner learning curves of 32-seed runs) into the table of
+docs/reproduction.rst:
+
+    python docs/results/measurements/table.py > docs/results/fig2a_partial.rst
+"""
 
 import glob
 import json
@@ -33,8 +36,8 @@ header = ("algorithm", "P", "episodes", "ours first_above", "paper", "CIs overla
 widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(header)]
 line = "  ".join("=" * w for w in widths)
 print(line)
-print("  ".join(h.ljust(w) for h, w in zip(header, widths)))
+print("  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True)))
 print(line)
 for r in rows:
-    print("  ".join(c.ljust(w) for c, w in zip(r, widths)))
+    print("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)))
 print(line)
