@@ -218,9 +218,9 @@ class ActorCriticLearner(nn.Module):
             s2 = torch.where(ref_end[:, None], s, s2)
         self.skip_planning = ref_end
         _, actor_q = self.actor.query(s)
-        if self.rule == "sac":
-            crit_q, v_next = critic_values(self.critic, s, s2)
-            delta = critic_td_update(
+
+        def critic_step(query, v_next):  # the traced real TD update at s (SPEC.md §7.1)
+            return critic_td_update(
                 self.critic,
                 s,
                 reward,
@@ -228,8 +228,11 @@ class ActorCriticLearner(nn.Module):
                 alpha=p.critic_lr,
                 gamma=p.gamma,
                 lambda_=p.lambda_,
-                query=crit_q,
+                query=query,
             )
+
+        if self.rule == "sac":
+            delta = critic_step(*critic_values(self.critic, s, s2))
             step = sac_actor_update(self.actor, s, action, noise, delta, p.actor_lr, query=actor_q)
             if self.model is not None:
                 # Dyna-SAC: the reference wrote nothing for its fake last transition.
@@ -240,38 +243,34 @@ class ActorCriticLearner(nn.Module):
             grad = mlac_gradient(
                 self.model, self.critic, s, action, extra_critic_queries=torch.stack([s, s2], dim=1)
             )
-            step = mlac_actor_update(
-                self.actor,
-                self.model,
-                self.critic,
-                s,
-                action,
-                p.actor_lr,
-                variant=p.mlac_variant,
-                gamma=p.gamma,
-                saturation=p.grondman_saturation,
-                gradient=grad,
-                query=actor_q,
-            )
+            step = self.mlac_actor_step(s, action, p.actor_lr, p.gamma, grad, actor_q)
             self.model.write(s, action, s2)
-            crit_q = grad.critic_query.select(1)
-            v_next = grad.critic_query.value[:, 2]
-            delta = critic_td_update(
-                self.critic,
-                s,
-                reward,
-                v_next,
-                alpha=p.critic_lr,
-                gamma=p.gamma,
-                lambda_=p.lambda_,
-                query=crit_q,
-            )
+            delta = critic_step(grad.critic_query.select(1), grad.critic_query.value[:, 2])
         # Episode end: the next transition opens a new episode with fresh traces.
         self.critic.reset_traces(done)
         self.episode_step = torch.where(
             done, torch.zeros_like(self.episode_step), self.episode_step + 1
         )
         return {"td_error": delta, "actor_step": step}
+
+    def mlac_actor_step(self, s_n, a, alpha, gamma, gradient, query, mask=None) -> torch.Tensor:
+        """:func:`~dynamlac_torch.rules.mlac_actor_update` with this learner's variant settings
+        (shared by the real step and the planner's simulated step); returns Δ [B, 1]."""
+        p = self.params
+        return mlac_actor_update(
+            self.actor,
+            self.model,
+            self.critic,
+            s_n,
+            a,
+            alpha,
+            variant=p.mlac_variant,
+            gamma=gamma,
+            saturation=p.grondman_saturation,
+            gradient=gradient,
+            query=query,
+            mask=mask,
+        )
 
     # -- checkpointing of the non-tensor state ---------------------------------------------------
     def get_extra_state(self) -> dict:

@@ -21,13 +21,7 @@ import torch
 from .learner import ActorCriticLearner
 from .noise import PLAN_STREAM, NoiseStream
 from .params import PlannerParams
-from .rules import (
-    critic_td_update,
-    critic_values,
-    mlac_actor_update,
-    mlac_gradient,
-    sac_actor_update,
-)
+from .rules import critic_td_update, critic_values, mlac_gradient, sac_actor_update
 
 __all__ = ["DynaPlanner", "RewardFn"]
 
@@ -113,7 +107,6 @@ class DynaPlanner:
     def step(self, active: torch.Tensor | None = None) -> torch.Tensor:
         """One planning iteration for all learners; returns the trusted mask [B]."""
         learner, p = self.learner, self.params
-        lp = learner.params
         B = learner.num_learners
         if active is None:
             active = torch.ones(B, dtype=torch.bool, device=self.state.device)
@@ -137,46 +130,27 @@ class DynaPlanner:
         ok = self.trusted(pred.variance, pred.mean_distance, pred.k_eff) & active
         reward_state = s_next if p.planning_reward_on_next_state else s
         r = self.reward_fn(learner.denormalize(reward_state), a)
-        if learner.rule == "sac":
-            crit_q, v_next = critic_values(learner.critic, s, s_next)
-            delta = critic_td_update(
+
+        def critic_step(query, v_next):  # the simulated TD update at s̄ (SPEC.md §7.2)
+            return critic_td_update(
                 learner.critic,
                 s,
                 r,
                 v_next,
                 alpha=self.critic_lr,
                 gamma=self.gamma,
-                query=crit_q,
+                query=query,
                 mask=ok,
             )
+
+        if learner.rule == "sac":
+            delta = critic_step(*critic_values(learner.critic, s, s_next))
             sac_actor_update(learner.actor, s, a, eps, delta, self.actor_lr, query=actor_q, mask=ok)
         else:
-            mlac_actor_update(
-                learner.actor,
-                learner.model,
-                learner.critic,
-                s,
-                a,
-                self.actor_lr,
-                variant=lp.mlac_variant,
-                gamma=self.gamma,
-                saturation=lp.grondman_saturation,
-                gradient=grad,
-                query=actor_q,
-                mask=ok,
-            )
+            learner.mlac_actor_step(s, a, self.actor_lr, self.gamma, grad, actor_q, mask=ok)
             # The actor update does not touch the critic: V(ŝ') and V(s̄) from the gradient's
             # kNN call are still current (SPEC.md §9.5 step 6).
-            critic_td_update(
-                learner.critic,
-                s,
-                r,
-                grad.critic_query.value[:, 0],
-                alpha=self.critic_lr,
-                gamma=self.gamma,
-                query=grad.critic_query.select(1),
-                mask=ok,
-            )
+            critic_step(grad.critic_query.select(1), grad.critic_query.value[:, 0])
         # Advance trusted rollouts; restart untrusted ones and those that reached the cap.
         self.state = torch.where(ok[:, None], s_next, s)
         self.steps = torch.where(ok, self.steps + 1, self.steps)
