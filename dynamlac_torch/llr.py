@@ -222,6 +222,9 @@ class LLR(nn.Module):
             check_tensor("y", y, shape=(B, l), dtype=self.dtype)
             if mask is not None:
                 check_tensor("mask", mask, shape=(B,), dtype=torch.bool)
+        if mask is not None and not bool(mask.any()):
+            # Nobody inserts: skip the work (one host check; the result is the same).
+            return torch.full((B,), -1, dtype=torch.int64, device=x.device)
         if neighbours is None:
             neighbours = _squeeze_query(self._query(x.unsqueeze(1), diagnostics=False))
         idx, valid, dist = neighbours.indices, neighbours.valid, neighbours.distances
