@@ -33,6 +33,12 @@ def end_performance(curves) -> tuple[float, float | None, int]:
     return mean, half, n
 
 
+def _cell_name(d: dict) -> str:
+    from .grids import Cell
+
+    return Cell.from_dict(d).name
+
+
 def _overlap(lo, hi, plo, phi) -> str:
     if lo is None or plo is None:
         return "–"
@@ -44,6 +50,11 @@ def write_report(out: str, meta: dict, done: list, figures: list[str]) -> str:
     lines = [f"# {fig} — {preset} preset, {len(seeds)} seeds ({seeds[0]}…{seeds[-1]})", ""]
     wall = sum(s["wall_time_s"] for _, s in done)
     lines.append(f"{len(done)} finished cells; summed cell wall time {wall / 60:.1f} min.")
+    finished = {c.name for c, _ in done}
+    missing = [_cell_name(c) for c in meta.get("cells", [])]
+    missing = [n for n in missing if n not in finished]
+    if missing:
+        lines.append(f"Not run (yet): {', '.join(missing)}.")
     lines.append("")
     if fig == "fig3":
         lines += [

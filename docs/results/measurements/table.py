@@ -29,10 +29,30 @@ for path in sorted(glob.glob(os.path.join(HERE, "*.json"))):
     ov = "–"
     if p is not None and fa.ci_low is not None:
         ov = "yes" if fa.ci_low <= p[4] and p[3] <= fa.ci_high else "no"
-    rows.append((algo, "–" if P is None else str(P), str(len(curves[0])), fa.format(), ptxt, ov,
-                 kr.format(), rel.format(), f"{d['wall_time_s'] / 60:.1f}"))
-header = ("algorithm", "P", "episodes", "ours first_above", "paper", "CIs overlap",
-          "ours 3 in a row", "ours first ≥ −1800", "wall [min]")
+    rows.append(
+        (
+            algo,
+            "–" if P is None else str(P),
+            str(len(curves[0])),
+            fa.format(),
+            ptxt,
+            ov,
+            kr.format(),
+            rel.format(),
+            f"{d['wall_time_s'] / 60:.1f}",
+        )
+    )
+header = (
+    "algorithm",
+    "P",
+    "episodes",
+    "ours first_above",
+    "paper",
+    "CIs overlap",
+    "ours 3 in a row",
+    "ours first ≥ −1800",
+    "wall [min]",
+)
 widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(header)]
 line = "  ".join("=" * w for w in widths)
 print(line)
