@@ -5,9 +5,41 @@ Actor-Critic Reinforcement Learning*. Many independent learners are one batch: e
 ``[B, N, d]`` tensor and every update acts on all B learners at once.
 """
 
-from .envs import PendulumSwingUpEnv
+from .approximators import Actor, Critic, ProcessModel
+from .envs import LearnedModelEnv, PendulumSwingUpEnv
+from .learner import ActorCriticLearner
 from .llr import LLR, LLRQuery
+from .params import (
+    DYNA_MLAC,
+    DYNA_SAC,
+    MLAC,
+    SAC,
+    AlgorithmPreset,
+    LearnerParams,
+    PlannerParams,
+    get_preset,
+)
+from .planning import DynaPlanner
 
 __version__ = "0.1.0"
 
-__all__ = ["LLR", "LLRQuery", "PendulumSwingUpEnv", "__version__"]
+__all__ = [
+    "DYNA_MLAC",
+    "DYNA_SAC",
+    "LLR",
+    "MLAC",
+    "SAC",
+    "Actor",
+    "ActorCriticLearner",
+    "AlgorithmPreset",
+    "Critic",
+    "DynaPlanner",
+    "LLRQuery",
+    "LearnedModelEnv",
+    "LearnerParams",
+    "PendulumSwingUpEnv",
+    "PlannerParams",
+    "ProcessModel",
+    "__version__",
+    "get_preset",
+]
