@@ -20,6 +20,5 @@ autodoc_default_options = {"members": True, "show-inheritance": True}
 napoleon_google_docstring = True
 exclude_patterns = ["_build", "results/measurements"]
 html_theme = "alabaster"
-html_static_path = ["_static"]
 suppress_warnings = ["autodoc.import_object"]
 nitpicky = False
