@@ -44,12 +44,14 @@ def planner_for(algo: str, seeds: list[int]):
     return tr.planner_hook.planner
 
 
-def bench(algo: str, B: int) -> tuple[float, float]:
+def bench(algo: str, B: int, loop_size: int = 4) -> tuple[float, float]:
     batched = planner_for(algo, list(range(B)))
-    loop = [planner_for(algo, [b]) for b in range(B)]
+    # A loop of one-learner planners costs the same per learner whatever its length, so the
+    # baseline loops over min(B, loop_size) of them.
+    loop = [planner_for(algo, [b]) for b in range(min(B, loop_size))]
     t_b = time_per_call(lambda: batched.step())
     t_l = time_per_call(lambda: [p.step() for p in loop])
-    return t_b / B * 1e6, t_l / B * 1e6
+    return t_b / B * 1e6, t_l / len(loop) * 1e6
 
 
 def main() -> None:
