@@ -42,7 +42,8 @@ def time_per_call(fn, *, min_time: float = 0.3, warmup: int = 3) -> float:
     return sorted(runs)[1]
 
 
-def print_table(title: str, header: list[str], rows: list[list], out=None) -> str:
+def print_table(title: str, header: list[str], rows: list[list], out: str | None = None) -> str:
+    """Print a markdown table; with ``out``, also write it there atomically."""
     widths = [max(len(str(h)), *(len(str(r[i])) for r in rows)) for i, h in enumerate(header)]
     lines = [
         f"## {title}",
@@ -56,4 +57,8 @@ def print_table(title: str, header: list[str], rows: list[list], out=None) -> st
         )
     text = "\n".join(lines) + "\n"
     print(text, flush=True)
+    if out:
+        with open(out + ".tmp", "w") as f:
+            f.write(text)
+        os.replace(out + ".tmp", out)
     return text

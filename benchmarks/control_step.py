@@ -44,15 +44,17 @@ def loop_ms(algo: str, B: int, episodes: int) -> float:
             a, _, eps = learner.act(td["observation"])
             td["action"] = a
             nxt = env.step(td)["next"]
-            learner.update(td["observation"], a, eps, nxt["reward"], nxt["observation"],
-                           nxt["done"])
+            learner.update(
+                td["observation"], a, eps, nxt["reward"], nxt["observation"], nxt["done"]
+            )
             td = nxt.clone()
     return (time.perf_counter() - t0) / (100 * episodes) * 1e3
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--batch", type=int, nargs="+", default=[1, 32])
     ap.add_argument("--episodes", type=int, default=2)
     ap.add_argument("--out", default=None)
@@ -64,12 +66,12 @@ def main() -> None:
             t = trainer_ms(algo, B, args.episodes)
             b = loop_ms(algo, B, args.episodes)
             rows.append([algo, B, f"{t:.2f}", f"{b:.2f}", f"{t / b:.2f}"])
-    text = print_table(f"Real control step, ms per batch ({machine()})",
-                       ["algorithm", "B", "torchrl Trainer", "plain loop", "ratio"], rows)
-    if args.out:
-        with open(args.out + ".tmp", "w") as f:
-            f.write(text)
-        os.replace(args.out + ".tmp", args.out)
+    print_table(
+        f"Real control step, ms per batch ({machine()})",
+        ["algorithm", "B", "torchrl Trainer", "plain loop", "ratio"],
+        rows,
+        out=args.out,
+    )
 
 
 if __name__ == "__main__":

@@ -88,7 +88,7 @@ def main() -> None:
                         f"{il / ib:.1f}x",
                     ]
                 )
-    text = print_table(
+    print_table(
         f"LLR µs per learner ({machine()})",
         [
             "memory",
@@ -102,11 +102,8 @@ def main() -> None:
             "speed-up",
         ],
         rows,
+        out=args.out,
     )
-    if args.out:
-        with open(args.out + ".tmp", "w") as f:
-            f.write(text)
-        os.replace(args.out + ".tmp", args.out)
 
 
 if __name__ == "__main__":

@@ -67,15 +67,12 @@ def main() -> None:
         for B in args.batch:
             tb, tl = bench(algo, B)
             rows.append([algo, B, f"{tb:.1f}", f"{tl:.1f}", f"{tl / tb:.1f}x"])
-    text = print_table(
+    print_table(
         f"Planning update, µs per learner ({machine()})",
         ["algorithm", "B", "batched", "loop of B=1", "speed-up"],
         rows,
+        out=args.out,
     )
-    if args.out:
-        with open(args.out + ".tmp", "w") as f:
-            f.write(text)
-        os.replace(args.out + ".tmp", args.out)
 
 
 if __name__ == "__main__":
