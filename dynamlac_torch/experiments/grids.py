@@ -196,7 +196,7 @@ def _fig2(setting: str, figure: str, preset: str) -> list[Cell]:
         return cells
     # Quick: the shape of the trade-off in minutes — the two rules without planning and the
     # Dyna variants at 4 and 16 planning updates per step, with short budgets.
-    cells = [Cell(figure, a, setting, 60) for a in ("sac", "mlac")]
+    cells = [Cell(figure, a, setting, 40) for a in ("sac", "mlac")]
     for algo in ("dyna_sac", "dyna_mlac"):
         cells += [Cell(figure, algo, setting, 40, 4), Cell(figure, algo, setting, 30, 16)]
     return cells
