@@ -34,10 +34,9 @@ from torchrl.trainers.algorithms.configs.modules import NetworkConfig
 from torchrl.trainers.algorithms.configs.trainers import TrainerConfig
 
 from .envs import PendulumSwingUpEnv
-from .learner import ActorCriticLearner
-from .params import LearnerParams, PlannerParams
-from .planning import DynaPlanner
-from .trainers import DynaPlanningHook, LLRActorCriticTrainer, env_reward_fn
+from .params import AlgorithmPreset, LearnerParams, PlannerParams
+from .trainers import LLRActorCriticTrainer
+from .trainers.trainer import trainer_for_preset
 
 __all__ = [
     "DynaPlanningHookConfig",
@@ -192,17 +191,6 @@ def make_llr_trainer(
         sigma=sigma,
         mlac_variant=mlac_variant,
     )
-    B = env.batch_size[0]
-    learner = ActorCriticLearner(
-        B,
-        rule,
-        params,
-        list(range(seed0, seed0 + B)),
-        u_max=env.u_max,
-        use_model=rule == "mlac" or dyna is not None,
-        dtype=env.dtype,
-    )
-    hook = None
     if dyna is None and updates_per_step is not None:
         raise ValueError("updates_per_step applies to the Dyna trainers only")
     if dyna is not None:
@@ -210,15 +198,13 @@ def make_llr_trainer(
             dyna = PlannerParams(**dict(dyna))
         if updates_per_step is not None:
             dyna = replace(dyna, planning_steps=int(updates_per_step))
-        planner = DynaPlanner(
-            learner, dyna, env_reward_fn(env), env.observation_low, env.observation_high
-        )
-        hook = DynaPlanningHook(planner, dyna.planning_steps)
-    return LLRActorCriticTrainer(
-        learner,
+    preset = AlgorithmPreset(("dyna_" if dyna else "") + rule, rule, params, dyna)
+    B = env.batch_size[0]
+    return trainer_for_preset(
+        preset,
         env,
+        range(seed0, seed0 + B),
         episodes,
-        planner_hook=hook,
         logger=logger,
         progress_bar=progress_bar,
         log_interval=log_interval,

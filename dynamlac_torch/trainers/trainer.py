@@ -217,32 +217,40 @@ def make_trainer(
         preset = preset.with_planning_steps(planning_steps)
     u_max = SETTINGS[setting]["u_max"]
     env = PendulumSwingUpEnv(num_learners, u_max, dtype=dtype, device=device, **(env_kwargs or {}))
-    learner = ActorCriticLearner(
-        num_learners,
-        preset.rule,
-        preset.learner,
-        seeds,
-        u_max=u_max,
-        use_model=preset.uses_model,
-        dtype=dtype,
-        device=device,
-    )
-    hook = None
-    if preset.planner is not None:
-        from ..planning import DynaPlanner
-        from .dyna import DynaPlanningHook
-
-        planner = DynaPlanner(
-            learner,
-            preset.planner,
-            reward_fn=env_reward_fn(env),
-            observation_low=env.observation_low,
-            observation_high=env.observation_high,
-        )
-        hook = DynaPlanningHook(planner, preset.planner.planning_steps)
     if stop_when_converged:
         # A resumed run's evaluator holds the whole curve, so the rule always sees all of it.
         trainer_kwargs.setdefault("stop_rule", converged_rule(SETTINGS[setting]["threshold"]))
+    return trainer_for_preset(preset, env, seeds, episodes, **trainer_kwargs)
+
+
+def trainer_for_preset(
+    preset: AlgorithmPreset,
+    env: PendulumSwingUpEnv,
+    seeds: Sequence[int],
+    episodes: int,
+    **trainer_kwargs,
+) -> LLRActorCriticTrainer:
+    """B = ``env.batch_size[0]`` learners of ``preset`` on ``env``, with a Dyna planning hook
+    when the preset has a planner (shared by :func:`make_trainer` and the Hydra factory)."""
+    from ..planning import DynaPlanner
+    from .dyna import DynaPlanningHook
+
+    learner = ActorCriticLearner(
+        env.batch_size[0],
+        preset.rule,
+        preset.learner,
+        list(seeds),
+        u_max=env.u_max,
+        use_model=preset.uses_model,
+        dtype=env.dtype,
+        device=env.device,
+    )
+    hook = None
+    if preset.planner is not None:
+        planner = DynaPlanner(
+            learner, preset.planner, env_reward_fn(env), env.observation_low, env.observation_high
+        )
+        hook = DynaPlanningHook(planner, preset.planner.planning_steps)
     return LLRActorCriticTrainer(learner, env, episodes, planner_hook=hook, **trainer_kwargs)
 
 
