@@ -166,8 +166,8 @@ class Critic(nn.Module):
             self.traces.mul_(~mask[:, None])
 
     @torch.no_grad()
-    def set_traces(self, idx: torch.Tensor, valid: torch.Tensor) -> None:
-        """Replacing traces: e_j ← 1 on rows ``idx`` [B, m] where ``valid`` [B, m]."""
+    def set_traces(self, idx: torch.Tensor, valid: torch.Tensor | None) -> None:
+        """Replacing traces: e_j ← 1 on rows ``idx`` [B, m] where ``valid`` [B, m] (None: all)."""
         ones = torch.ones(*idx.shape, 1, dtype=self.traces.dtype, device=idx.device)
         _scatter_rows(self.traces.unsqueeze(-1), idx, valid, ones)
 

@@ -50,6 +50,7 @@ class LLRQuery:
         variance: [B, ..., ℓ] residual variance of the fit (SPEC.md §5.4), or None if not asked.
         mean_distance: [B, ...] mean distance to the valid neighbours, or None if not asked.
         beta: [B, ..., n+1, ℓ] the fitted coefficients (detached).
+        dense: every slot of ``valid`` is True (all memories full): writers may skip masks.
     """
 
     value: torch.Tensor
@@ -62,6 +63,13 @@ class LLRQuery:
     variance: torch.Tensor | None
     mean_distance: torch.Tensor | None
     beta: torch.Tensor
+    dense: bool = False
+
+    def valid_for(self, mask: torch.Tensor | None) -> torch.Tensor | None:
+        """``valid`` restricted to the learners in ``mask`` [B]; None when every slot is valid."""
+        if mask is None:
+            return None if self.dense else self.valid
+        return self.valid & mask[:, None]
 
     def select(self, m: int) -> LLRQuery:
         """Query ``m`` of a [B, M, n] answer, as the answer of a [B, n] query."""
@@ -80,6 +88,7 @@ class LLRQuery:
             pick(self.variance),
             pick(self.mean_distance),
             pick(self.beta),
+            self.dense,
         )
 
 
@@ -222,34 +231,53 @@ class LLR(nn.Module):
             check_tensor("y", y, shape=(B, l), dtype=self.dtype)
             if mask is not None:
                 check_tensor("mask", mask, shape=(B,), dtype=torch.bool)
-        if mask is not None and not bool(mask.any()):
-            # Nobody inserts: skip the work (one host check; the result is the same).
+        if mask is not None and neighbours is None:
+            # One host read decides how much work the mask leaves: nobody inserts → nothing to
+            # do; a few learners → insert into those memories only (the per-learner work, the
+            # Gaussian smoothing's k fits above all, scales with the learners that take part).
+            # Both give the same result bit for bit: every per-learner op is batch-invariant.
+            taking = int(mask.sum())
+            if taking == 0:
+                return torch.full((B,), -1, dtype=torch.int64, device=x.device)
+            if taking < B:
+                return self._insert_some(mask, x, y)
+        elif mask is not None and not bool(mask.any()):
             return torch.full((B,), -1, dtype=torch.int64, device=x.device)
         if neighbours is None:
             neighbours = _squeeze_query(self._query(x.unsqueeze(1), diagnostics=False))
-        idx, valid, dist = neighbours.indices, neighbours.valid, neighbours.distances
-        if mask is not None:
-            valid = valid & mask[:, None]
-        else:
-            mask = torch.ones(B, dtype=torch.bool, device=x.device)
-        k_eff = valid.sum(-1)  # [B]
+        idx, dist = neighbours.indices, neighbours.distances
+        # None: every slot valid and every learner taking part (full memories, no mask), so the
+        # masks below are all True and are skipped — the arithmetic is the same bit for bit.
+        valid = neighbours.valid_for(mask)
         xk = _gather_rows(self.inputs, idx)  # [B, k, n]
         # Pairwise distances inside K: relevances and the Gaussian smoothing bandwidths.
         dkk = torch.cdist(xk, xk, compute_mode="donot_use_mm_for_euclid_dist")  # [B, k, k]
         self._smooth(x, xk, idx, valid, dkk, neighbours)
         # EVENLY relevance (SPEC.md §5.5 step 3): mean distance to the members of K.
-        denom = k_eff.clamp(min=1).to(self.dtype)
-        rel_k = (dkk * valid[:, None, :]).sum(-1) / denom[:, None]  # [B, k]
-        _scatter_rows(self.relevance.unsqueeze(-1), idx, valid, rel_k.unsqueeze(-1))
-        rel_new = torch.where(valid, dist, torch.zeros_like(dist)).sum(-1) / denom  # [B]
+        if valid is None:
+            denom = float(self.k)
+            rel_k = dkk.sum(-1) / denom  # [B, k]
+            self.relevance.scatter_(1, idx, rel_k)
+            rel_new = dist.sum(-1) / denom  # [B]
+        else:
+            denom = valid.sum(-1).clamp(min=1).to(self.dtype)  # k_eff, at least 1
+            rel_k = (dkk * valid[:, None, :]).sum(-1) / denom[:, None]
+            _scatter_rows(self.relevance.unsqueeze(-1), idx, valid, rel_k.unsqueeze(-1))
+            rel_new = torch.where(valid, dist, torch.zeros_like(dist)).sum(-1) / denom
         # Slot (step 4): append while not full, else evict the lowest-index most crowded row
         # only if the new sample is less crowded than it.
-        full = self.count >= self.capacity
         min_rel, min_pos = self.relevance.min(dim=1)
-        accept = mask & (~full | (rel_new > min_rel))
-        pos = torch.where(full, min_pos, self.count.clamp(max=self.capacity - 1))
-        self.count.add_((mask & ~full).to(self.count.dtype))
-        pos = torch.where(accept, pos, torch.full_like(pos, -1))
+        if valid is None:  # all full, all taking part
+            accept = rel_new > min_rel
+            pos = torch.where(accept, min_pos, torch.full_like(min_pos, -1))
+        else:
+            if mask is None:
+                mask = torch.ones(B, dtype=torch.bool, device=x.device)
+            full = self.count >= self.capacity
+            accept = mask & (~full | (rel_new > min_rel))
+            pos = torch.where(full, min_pos, self.count.clamp(max=self.capacity - 1))
+            self.count.add_((mask & ~full).to(self.count.dtype))
+            pos = torch.where(accept, pos, torch.full_like(pos, -1))
         # Store (step 5) without host syncs: rejected learners rewrite their own row.
         row = pos.clamp(min=0)[:, None]
         ok = accept[:, None]
@@ -257,6 +285,27 @@ class LLR(nn.Module):
         _scatter_rows(self.outputs, row, ok, y.unsqueeze(1))
         _scatter_rows(self.relevance.unsqueeze(-1), row, ok, rel_new[:, None, None])
         return pos
+
+    def _insert_some(self, mask: torch.Tensor, x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        """:meth:`insert` for the learners in ``mask`` [B] only, on a compact copy of theirs."""
+        ids = mask.nonzero().squeeze(1)  # [b]
+        sub = self._subset(ids)
+        pos_sub = sub.insert(x[ids], y[ids], validate=False)
+        for name, buf in self._buffers.items():
+            buf[ids] = sub._buffers[name]
+        pos = torch.full((self.batch_size,), -1, dtype=torch.int64, device=x.device)
+        pos[ids] = pos_sub
+        return pos
+
+    def _subset(self, ids: torch.Tensor) -> LLR:
+        """A detached LLR holding copies of the memories ``ids`` [b] (same hyper-parameters)."""
+        sub = LLR.__new__(LLR)
+        sub.__dict__.update(self.__dict__)
+        sub._buffers = {name: buf[ids] for name, buf in self._buffers.items()}
+        sub.batch_size = int(ids.numel())
+        sub._ready = False
+        sub._consts = {}
+        return sub
 
     @torch.no_grad()
     def add_to(
@@ -402,24 +451,41 @@ class LLR(nn.Module):
 
     def _fit(self, xk: torch.Tensor, yk: torch.Tensor, w: torch.Tensor):
         """Weighted ridge fit. xk [..., k, n], yk [..., k, ℓ], w [..., k] → (β, A_w, B_w)."""
-        ones = torch.ones_like(xk[..., :1])
-        a = torch.cat([xk, ones], dim=-1)  # [..., k, n+1]
+        lead, k, p = xk.shape[:-2], xk.shape[-2], self.in_dim + 1
+        a = torch.cat([xk, self._fit_const("ones", lead, k, xk.device)], dim=-1)  # [..., k, n+1]
         b = yk  # [..., k, ℓ]
         if w is not None:  # None: unit weights on every slot
             a = a * w[..., None]
             b = b * w[..., None]
-        p = self.in_dim + 1
-        eye = torch.eye(p, dtype=self.dtype, device=xk.device) * math.sqrt(self.ridge)
-        a_aug = torch.cat([a, eye.expand(*a.shape[:-2], p, p)], dim=-2)
-        b_aug = torch.cat([b, b.new_zeros(*b.shape[:-2], p, b.shape[-1])], dim=-2)
+        a_aug = torch.cat([a, self._fit_const("ridge", lead, p, xk.device)], dim=-2)
+        b_aug = torch.cat([b, self._fit_const("zeros", lead, p, xk.device)], dim=-2)
         beta = torch.linalg.lstsq(a_aug, b_aug, driver="gels").solution  # [..., n+1, ℓ]
         return beta, a, b
+
+    def _fit_const(self, name: str, lead: tuple, rows: int, device) -> torch.Tensor:
+        """Cached constant blocks of a fit with leading shape ``lead``: the ones column
+        [..., rows, 1], the ridge rows √λ·I [..., n+1, n+1] and their zero targets [..., n+1, ℓ]."""
+        key = (name, tuple(lead), rows, device)
+        t = self._consts.get(key)
+        if t is None:
+            p = self.in_dim + 1
+            if name == "ones":
+                t = torch.ones(*lead, rows, 1, dtype=self.dtype, device=device)
+            elif name == "ridge":
+                eye = torch.eye(p, dtype=self.dtype, device=device) * math.sqrt(self.ridge)
+                t = eye.expand(*lead, p, p)
+            else:
+                t = torch.zeros(*lead, p, self.out_dim, dtype=self.dtype, device=device)
+            if math.prod(lead) <= 4096:  # keep the cache small (grids of queries are not cached)
+                self._consts[key] = t
+        return t
 
     def _query(self, q: torch.Tensor, *, diagnostics: bool) -> LLRQuery:
         n = self.in_dim
         with torch.no_grad():
             qd = q.detach()
             dist, idx, valid, k_eff = self._search(qd)
+            dense = self._ready  # set by the search: every slot valid
             xk = _gather_rows(self.inputs, idx)  # [B, M, k, n]
             yk = _gather_rows(self.outputs, idx)  # [B, M, k, ℓ]
             w = self._weights(dist, valid)
@@ -432,7 +498,9 @@ class LLR(nn.Module):
         if diagnostics:
             with torch.no_grad():
                 variance, mean_distance = self._diagnostics(a, b, w, beta, dist, valid, k_eff)
-        return LLRQuery(value, slopes, bias, idx, valid, dist, k_eff, variance, mean_distance, beta)
+        return LLRQuery(
+            value, slopes, bias, idx, valid, dist, k_eff, variance, mean_distance, beta, dense
+        )
 
     def _diagnostics(self, a, b, w, beta, dist, valid, k_eff):
         """Residual variance [B, M, ℓ] and mean neighbour distance [B, M] (SPEC.md §5.4)."""
@@ -461,11 +529,12 @@ class LLR(nn.Module):
     def _smooth(self, x, xk, idx, valid, dkk, neighbours: LLRQuery) -> None:
         """Neighbour smoothing on insertion (SPEC.md §5.5 step 2), in place on ``outputs``.
 
-        x [B, n], xk [B, k, n], idx/valid [B, k], dkk [B, k, k] pairwise distances in K.
+        x [B, n], xk [B, k, n], idx/valid [B, k] (valid None: all valid), dkk [B, k, k]
+        pairwise distances in K.
         """
         n = self.in_dim
-        ones = torch.ones_like(xk[..., :1])
-        xk1 = torch.cat([xk, ones], dim=-1)  # [B, k, n+1]
+        vt = neighbours.valid if valid is None else valid
+        xk1 = torch.cat([xk, self._fit_const("ones", xk.shape[:1], self.k, xk.device)], dim=-1)
         if self.smoothing == "simultaneous":
             if self.weighting == "uniform":
                 # All k refits are one fit on K with unit weights, which is exactly the fit of
@@ -473,7 +542,7 @@ class LLR(nn.Module):
                 new = xk1 @ neighbours.beta  # [B, k, ℓ]
             else:
                 # One fit per j ∈ K with weights centred on x_j (bandwidth from K's distances).
-                vv = valid[:, None, :].expand(-1, self.k, -1)
+                vv = vt[:, None, :].expand(-1, self.k, -1)
                 w = self._weights(dkk, vv)  # [B, k(j), k(i)]
                 kk = self.k
                 yk = _gather_rows(self.outputs, idx)
@@ -485,14 +554,14 @@ class LLR(nn.Module):
             return
         # Sequential (reference order): ascending row index, refit with the current outputs.
         big = torch.iinfo(idx.dtype).max
-        order = torch.where(valid, idx, torch.full_like(idx, big)).argsort(dim=-1)
+        order = torch.where(vt, idx, torch.full_like(idx, big)).argsort(dim=-1)
         idx_s = idx.gather(1, order)
-        valid_s = valid.gather(1, order)
+        valid_s = vt.gather(1, order)
         xk1_s = xk1.gather(1, order[..., None].expand(-1, -1, n + 1))
         dkk_s = dkk.gather(1, order[..., None].expand(-1, -1, self.k))  # rows j sorted
         for j in range(self.k):
             yk = _gather_rows(self.outputs, idx)
-            w = self._weights(dkk_s[:, j, :], valid)  # [B, k]
+            w = self._weights(dkk_s[:, j, :], vt)  # [B, k]
             beta, _, _ = self._fit(xk, yk, w)  # [B, n+1, ℓ]
             new = xk1_s[:, j : j + 1, :] @ beta  # [B, 1, ℓ]
             _scatter_rows(self.outputs, idx_s[:, j : j + 1], valid_s[:, j : j + 1], new)

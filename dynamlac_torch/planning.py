@@ -128,6 +128,9 @@ class DynaPlanner:
             pred = grad.prediction
         s_next = pred.next_state
         ok = self.trusted(pred.variance, pred.mean_distance, pred.k_eff) & active
+        # All trusted (the usual case): no mask, so the memories' writes skip their mask ops.
+        # One host read; the result is the same bit for bit.
+        upd = None if bool(ok.all()) else ok
         reward_state = s_next if p.planning_reward_on_next_state else s
         r = self.reward_fn(learner.denormalize(reward_state), a)
 
@@ -140,14 +143,16 @@ class DynaPlanner:
                 alpha=self.critic_lr,
                 gamma=self.gamma,
                 query=query,
-                mask=ok,
+                mask=upd,
             )
 
         if learner.rule == "sac":
             delta = critic_step(*critic_values(learner.critic, s, s_next))
-            sac_actor_update(learner.actor, s, a, eps, delta, self.actor_lr, query=actor_q, mask=ok)
+            sac_actor_update(
+                learner.actor, s, a, eps, delta, self.actor_lr, query=actor_q, mask=upd
+            )
         else:
-            learner.mlac_actor_step(s, a, self.actor_lr, self.gamma, grad, actor_q, mask=ok)
+            learner.mlac_actor_step(s, a, self.actor_lr, self.gamma, grad, actor_q, mask=upd)
             # The actor update does not touch the critic: V(ŝ') and V(s̄) from the gradient's
             # kNN call are still current (SPEC.md §9.5 step 6).
             critic_step(grad.critic_query.select(1), grad.critic_query.value[:, 0])

@@ -74,8 +74,9 @@ def critic_td_update(
     v = query.value
     delta = r + gamma * v_next - v
     pos = critic.llr.insert(s_n, v + delta, mask, neighbours=query, validate=False)
-    valid = query.valid if mask is None else query.valid & mask[:, None]
+    valid = query.valid_for(mask)  # None: every slot valid, every learner updated
     if lambda_ is None:
+        valid = query.valid if valid is None else valid
         idx = torch.cat([query.indices, pos[:, None]], dim=1)
         ok = torch.cat([valid, (pos >= 0)[:, None]], dim=1)
         critic.llr.add_to(idx, alpha * delta, critic.low, critic.high, ok, validate=False)

@@ -405,6 +405,29 @@ def test_l8_batch_invariance_bitwise(weighting):
         assert torch.equal(big.state_dict()[key][target], v[0]), key
 
 
+@pytest.mark.parametrize("weighting", ["uniform", "gaussian"])
+@pytest.mark.parametrize("smoothing", ["simultaneous", "sequential"])
+def test_insert_fast_paths_equal_the_masked_path(weighting, smoothing):
+    """The shortcuts of insert — no masks once every memory is full and every learner takes
+    part, a compact copy of the memories when a mask leaves only some — write the same bits
+    as the general masked path (a query passed as ``neighbours`` always takes that path)."""
+    B, N, n, l, k = 6, 30, 2, 1, 6
+    rng = np.random.default_rng(11)
+    fast = LLR(B, N, n, l, k, weighting=weighting, smoothing=smoothing)
+    slow = LLR(B, N, n, l, k, weighting=weighting, smoothing=smoothing)
+    for step in range(120):  # fills the memories (N = 30) after a few dozen steps
+        x, y = t(rng.normal(size=(B, n))), t(rng.normal(size=(B, l)))
+        mask = None if step % 3 else torch.tensor(rng.uniform(size=B) < 0.5)
+        general = torch.ones(B, dtype=torch.bool) if mask is None else mask
+        p_fast = fast.insert(x, y, mask)
+        p_slow = slow.insert(x, y, general, neighbours=slow.query(x))
+        assert torch.equal(p_fast, p_slow)
+        for key, v in slow.state_dict().items():
+            assert torch.equal(fast.state_dict()[key], v), (step, key)
+    assert bool((fast.count == N).all())
+    assert fast.query(x).dense and not LLR(B, N, n, l, k).query(x).dense
+
+
 # ---------------------------------------------------------------------------------------------
 # Degenerate inputs stay finite.
 # ---------------------------------------------------------------------------------------------
