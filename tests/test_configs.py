@@ -129,7 +129,7 @@ def test_ill_typed_and_missing_fields_are_named(tmp_path):
     with pytest.raises(Exception, match="u_max"):
         _compose(["trainers=mlac", "trainer.env.u_max=high"])
     (tmp_path / "config.yaml").write_text(
-        "defaults:\n  - trainer@trainer: dyna_mlac\n  - _self_\n"   # no env node
+        "defaults:\n  - trainer@trainer: dyna_mlac\n  - _self_\n"  # no env node
     )
     cfg = _compose([], config_dir=str(tmp_path), name="config")
     with pytest.raises(Exception, match="env"):
