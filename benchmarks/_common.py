@@ -62,3 +62,32 @@ def print_table(title: str, header: list[str], rows: list[list], out: str | None
             f.write(text)
         os.replace(out + ".tmp", out)
     return text
+
+
+def parse_versions(specs: list[str]) -> list[tuple[str, str]]:
+    """``NAME=DIR`` pairs: other checkouts of the package to time in the same run."""
+    out = []
+    for spec in specs:
+        name, sep, path = spec.partition("=")
+        if not sep or not name or not os.path.isdir(os.path.join(path, "dynamlac_torch")):
+            raise SystemExit(f"--versions: expected NAME=DIR with DIR/dynamlac_torch, got {spec!r}")
+        out.append((name, os.path.abspath(path)))
+    return out
+
+
+def time_in_version(script: str, src: str, args: list[str]) -> float:
+    """Run ``script --worker ARGS`` with the package imported from checkout ``src``; it prints
+    one number (the timing), which is returned. Used to time an older version in the same run."""
+    import subprocess
+    import sys
+
+    env = dict(os.environ, PYTHONPATH=src + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    res = subprocess.run(
+        [sys.executable, script, "--worker", *args],
+        env=env,
+        check=True,
+        capture_output=True,
+        text=True,
+        cwd=src,
+    )
+    return float(res.stdout.strip().splitlines()[-1])

@@ -1,15 +1,18 @@
 """Cost of one real control step (Collector + real update + bookkeeping) per batch of B learners.
 
-"trainer" runs torchrl's Trainer for one episode (the greedy evaluation excluded); the baseline
-"plain loop" steps the env and calls the learner's update in a Python loop, measured in the same
-run (it shows what the torchrl edges cost).
+"trainer" runs torchrl's Trainer for a few episodes from empty memories (the greedy evaluation
+excluded); baselines measured in the same run: "plain loop" steps the env and calls the
+learner's update in a Python loop (it shows what the torchrl edges cost), and other checkouts of
+the package given with ``--versions NAME=DIR``, whose Trainer is timed in a subprocess.
 
-    python benchmarks/control_step.py [--batch 1 32] [--out benchmarks/results/control_step.md]
+    python benchmarks/control_step.py [--batch 1 32] [--versions v0=/tmp/v0] \
+        [--out benchmarks/results/control_step.md]
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -17,15 +20,12 @@ import time
 import torch
 
 sys.path.insert(0, os.path.dirname(__file__))
-from _common import machine, print_table  # noqa: E402
-
-from dynamlac_torch.envs import PendulumSwingUpEnv  # noqa: E402
-from dynamlac_torch.learner import ActorCriticLearner  # noqa: E402
-from dynamlac_torch.params import get_preset  # noqa: E402
-from dynamlac_torch.trainers import make_trainer  # noqa: E402
+from _common import machine, parse_versions, print_table, time_in_version  # noqa: E402
 
 
 def trainer_ms(algo: str, B: int, episodes: int) -> float:
+    from dynamlac_torch.trainers import make_trainer
+
     tr = make_trainer(algo, B, list(range(B)), setting="hard", episodes=episodes)
     tr._post_steps_log_ops.clear()  # time the control steps, not the greedy evaluation
     t0 = time.perf_counter()
@@ -34,6 +34,10 @@ def trainer_ms(algo: str, B: int, episodes: int) -> float:
 
 
 def loop_ms(algo: str, B: int, episodes: int) -> float:
+    from dynamlac_torch.envs import PendulumSwingUpEnv
+    from dynamlac_torch.learner import ActorCriticLearner
+    from dynamlac_torch.params import get_preset
+
     preset = get_preset(algo)
     env = PendulumSwingUpEnv(B, 1.5)
     learner = ActorCriticLearner(B, preset.rule, preset.learner, range(B), u_max=1.5)
@@ -57,18 +61,39 @@ def main() -> None:
     )
     ap.add_argument("--batch", type=int, nargs="+", default=[1, 32])
     ap.add_argument("--episodes", type=int, default=2)
+    ap.add_argument(
+        "--versions", nargs="*", default=[], help="NAME=DIR checkouts to time in the same run"
+    )
+    ap.add_argument("--repeat", type=int, default=2, help="interleaved repeats (fastest kept)")
     ap.add_argument("--out", default=None)
+    ap.add_argument("--worker", nargs=3, metavar=("ALGO", "B", "EPISODES"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     torch.set_num_threads(1)
+    if args.worker:  # time this checkout's Trainer only (for --versions)
+        print(trainer_ms(args.worker[0], int(args.worker[1]), int(args.worker[2])))
+        return
+    versions = parse_versions(args.versions)
     rows = []
     for algo in ("sac", "mlac"):
         for B in args.batch:
-            t = trainer_ms(algo, B, args.episodes)
-            b = loop_ms(algo, B, args.episodes)
-            rows.append([algo, B, f"{t:.2f}", f"{b:.2f}", f"{t / b:.2f}"])
+            t = b = math.inf
+            others = [math.inf] * len(versions)
+            for _ in range(args.repeat):
+                t = min(t, trainer_ms(algo, B, args.episodes))
+                b = min(b, loop_ms(algo, B, args.episodes))
+                w = [algo, str(B), str(args.episodes)]
+                others = [
+                    min(o, time_in_version(__file__, src, w))
+                    for o, (_, src) in zip(others, versions, strict=True)
+                ]
+            rows.append(
+                [algo, B, f"{t:.2f}", f"{b:.2f} ({b / t:.2f}x)"]
+                + [f"{o:.2f} ({o / t:.2f}x)" for o in others]
+            )
     print_table(
         f"Real control step, ms per batch ({machine()})",
-        ["algorithm", "B", "torchrl Trainer", "plain loop", "ratio"],
+        ["algorithm", "B", "torchrl Trainer", "plain loop (÷ Trainer)"]
+        + [f"{name} Trainer (÷ this)" for name, _ in versions],
         rows,
         out=args.out,
     )

@@ -53,6 +53,9 @@ header = (
     "ours first ≥ −1800",
     "wall [min]",
 )
+# Grid order: SAC, MLAC, then each Dyna algorithm by increasing P.
+ORDER = {"sac": 0, "mlac": 1, "dyna_sac": 2, "dyna_mlac": 3}
+rows.sort(key=lambda r: (ORDER[r[0]], 0 if r[1] == "–" else int(r[1])))
 widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(header)]
 line = "  ".join("=" * w for w in widths)
 print(line)
