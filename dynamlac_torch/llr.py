@@ -164,6 +164,7 @@ class LLR(nn.Module):
         # load_state_dict(), which clear it.
         self._ready = False
         self._consts: dict = {}
+        self._memo: tuple | None = None
 
     def extra_repr(self) -> str:
         return (
@@ -191,12 +192,38 @@ class LLR(nn.Module):
         """
         if validate:
             self._check_query(x)
+        # The last answer is kept with the memory's buffer versions: asking again at the same
+        # points of an unchanged memory (the actor at s_t, once to act and once to learn)
+        # returns it instead of searching again. Only without autograd through x.
+        memo = self._memo
+        reuse = not x.requires_grad
+        if (
+            reuse
+            and memo is not None
+            and self._unchanged_since(memo[0])
+            and (memo[2] or not diagnostics)
+            and memo[1].shape == x.shape
+            and torch.equal(memo[1], x)
+        ):
+            return memo[3]
         single = x.dim() == 2
         q = x.unsqueeze(1) if single else x
         res = self._query(q, diagnostics=diagnostics)
         if single:
             res = _squeeze_query(res)
+        self._memo = (self._buffer_versions(), x.clone(), diagnostics, res) if reuse else None
         return res
+
+    def _buffer_versions(self) -> tuple:
+        """What a query reads — inputs, outputs, count — as (tensor, in-place version) pairs
+        (every in-place write, by this class or by hand, bumps a tensor's version)."""
+        return tuple((b, b._version) for b in (self.inputs, self.outputs, self.count))
+
+    def _unchanged_since(self, versions: tuple) -> bool:
+        return all(
+            b is old and b._version == v
+            for b, (old, v) in zip((self.inputs, self.outputs, self.count), versions, strict=True)
+        )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """``query(x).value`` — lets the memory sit inside TensorDictModules."""
@@ -305,6 +332,7 @@ class LLR(nn.Module):
         sub.batch_size = int(ids.numel())
         sub._ready = False
         sub._consts = {}
+        sub._memo = None
         return sub
 
     @torch.no_grad()
