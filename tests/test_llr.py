@@ -428,6 +428,31 @@ def test_insert_fast_paths_equal_the_masked_path(weighting, smoothing):
     assert fast.query(x).dense and not LLR(B, N, n, l, k).query(x).dense
 
 
+def test_repeated_query_is_reused_only_while_the_memory_is_unchanged():
+    rng = np.random.default_rng(2)
+    m = LLR(2, 30, 2, 1, 5)
+    for _ in range(20):
+        m.insert(t(rng.normal(size=(2, 2))), t(rng.normal(size=(2, 1))))
+    x = t(rng.normal(size=(2, 2)))
+    first = m.query(x)
+    assert m.query(x.clone()) is first  # same points, unchanged memory: the kept answer
+    assert m.query(x, diagnostics=True) is not first  # it had no diagnostics
+    assert m.query(x + 1e-12) is not first  # other points
+    before = m.query(x)
+    with torch.no_grad():
+        m.outputs[0, 0] += 1.0  # a write by hand bumps the buffer's version
+    after = m.query(x)
+    assert after is not before
+    assert not torch.equal(after.value, before.value) or 0 not in before.indices[0].tolist()
+    fresh = LLR(2, 30, 2, 1, 5)
+    fresh.load_state_dict(m.state_dict())
+    assert torch.equal(fresh.query(x).value, m.query(x).value)
+    m.insert(x, t(rng.normal(size=(2, 1))))
+    assert m.query(x) is not after
+    xg = x.clone().requires_grad_(True)
+    assert m.query(xg) is not m.query(xg)  # with autograd through x: always computed
+
+
 # ---------------------------------------------------------------------------------------------
 # Degenerate inputs stay finite.
 # ---------------------------------------------------------------------------------------------
