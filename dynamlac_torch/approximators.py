@@ -105,13 +105,14 @@ class Actor(nn.Module):
         else:
             y = (query.value.clamp(lo, hi) + delta).clamp(lo, hi)
         pos = self.llr.insert(s_n, y, mask, neighbours=query, validate=False)
-        valid = query.valid if mask is None else query.valid & mask[:, None]
         if self.insert_rule == "executed":
-            idx = torch.cat([query.indices, pos[:, None]], dim=1)
-            valid = torch.cat([valid, (pos >= 0)[:, None]], dim=1)
+            rows, valid = query.with_slot(pos, mask)
         else:
-            idx = query.indices
-        self.llr.add_to(idx, delta, lo, hi, valid, validate=False)
+            rows, valid = query.indices, query.valid_for(mask)
+        if valid is None:
+            self.llr.add_rows(rows, delta, lo, hi)
+        else:
+            self.llr.add_to(rows, delta, lo, hi, valid, validate=False)
         return pos
 
 

@@ -71,6 +71,20 @@ class LLRQuery:
             return None if self.dense else self.valid
         return self.valid & mask[:, None]
 
+    def with_slot(
+        self, pos: torch.Tensor, mask: torch.Tensor | None
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The rows K ∪ {pos} [B, k+1] an insertion at this query's point updates, and which of
+        them take part [B, k+1] (None: all). ``pos`` [B] is insert's result (−1: rejected)."""
+        valid = self.valid_for(mask)
+        if valid is None:
+            # A rejected sample lists K's first row a second time instead: a set update writes
+            # a row listed twice once, so this changes nothing and needs no mask.
+            slot = torch.where(pos >= 0, pos, self.indices[:, 0])
+            return torch.cat([self.indices, slot[:, None]], dim=1), None
+        rows = torch.cat([self.indices, pos[:, None]], dim=1)
+        return rows, torch.cat([valid, (pos >= 0)[:, None]], dim=1)
+
     def select(self, m: int) -> LLRQuery:
         """Query ``m`` of a [B, M, n] answer, as the answer of a [B, n] query."""
 
@@ -377,6 +391,15 @@ class LLR(nn.Module):
         # A row listed twice gathers the same old value and so writes the same new one: the set
         # semantics come for free, no de-duplication needed.
         _scatter_rows(self.outputs, indices.clamp(min=0), valid, new)
+
+    @torch.no_grad()
+    def add_rows(self, indices: torch.Tensor, delta: torch.Tensor, low: float, high: float) -> None:
+        """:meth:`add_to` for rows that are all valid (indices [B, m] in [0, N), no mask), without
+        validation or masks: what the learners' writes use once every memory is full."""
+        if delta.dim() == 1:
+            delta = delta[:, None]
+        new = (_gather_rows(self.outputs, indices) + delta[:, None, :]).clamp(low, high)
+        self.outputs.scatter_(1, indices[..., None].expand(-1, -1, self.out_dim), new)
 
     @torch.no_grad()
     def add_all(

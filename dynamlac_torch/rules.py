@@ -74,13 +74,14 @@ def critic_td_update(
     v = query.value
     delta = r + gamma * v_next - v
     pos = critic.llr.insert(s_n, v + delta, mask, neighbours=query, validate=False)
-    valid = query.valid_for(mask)  # None: every slot valid, every learner updated
     if lambda_ is None:
-        valid = query.valid if valid is None else valid
-        idx = torch.cat([query.indices, pos[:, None]], dim=1)
-        ok = torch.cat([valid, (pos >= 0)[:, None]], dim=1)
-        critic.llr.add_to(idx, alpha * delta, critic.low, critic.high, ok, validate=False)
+        rows, ok = query.with_slot(pos, mask)
+        if ok is None:
+            critic.llr.add_rows(rows, alpha * delta, critic.low, critic.high)
+        else:
+            critic.llr.add_to(rows, alpha * delta, critic.low, critic.high, ok, validate=False)
         return delta
+    valid = query.valid_for(mask)  # None: every slot valid, every learner updated
     decay = torch.full_like(delta, lambda_ * gamma)
     if mask is not None:
         decay = torch.where(mask[:, None], decay, torch.ones_like(decay))

@@ -453,6 +453,29 @@ def test_repeated_query_is_reused_only_while_the_memory_is_unchanged():
     assert m.query(xg) is not m.query(xg)  # with autograd through x: always computed
 
 
+def test_slot_rows_and_add_rows_equal_the_masked_set_update():
+    """K ∪ {pos} without masks (a rejected pos lists K's first row again) writes what the masked
+    set update writes, duplicates included."""
+    B, N = 4, 12
+    rng = np.random.default_rng(4)
+    a, b = LLR(B, N, 2, 1, 3), LLR(B, N, 2, 1, 3)
+    for _ in range(N):  # full memories: dense answers
+        x, y = t(rng.normal(size=(B, 2))), t(rng.normal(size=(B, 1)))
+        a.insert(x, y)
+        b.insert(x, y)
+    q = a.query(t(rng.normal(size=(B, 2))))
+    assert q.dense
+    pos = torch.tensor([-1, 5, int(q.indices[2, 1]), -1])  # rejected, new row, a row of K
+    rows, valid = q.with_slot(pos, None)
+    assert valid is None and torch.equal(rows[[0, 3], -1], q.indices[[0, 3], 0])
+    delta = t(rng.normal(size=(B, 1)))
+    a.add_rows(rows, delta, -0.5, 0.5)
+    rows_m, valid_m = q.with_slot(pos, torch.ones(B, dtype=torch.bool))
+    assert torch.equal(valid_m[:, -1], pos >= 0)
+    b.add_to(rows_m, delta, -0.5, 0.5, valid_m)
+    assert torch.equal(a.outputs, b.outputs)
+
+
 # ---------------------------------------------------------------------------------------------
 # Degenerate inputs stay finite.
 # ---------------------------------------------------------------------------------------------
