@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 import time
@@ -91,3 +92,13 @@ def time_in_version(script: str, src: str, args: list[str]) -> float:
         cwd=src,
     )
     return float(res.stdout.strip().splitlines()[-1])
+
+
+def fastest_interleaved(repeat: int, timers: list) -> list[float]:
+    """Call every timer (a no-argument function returning a time) ``repeat`` times, in turn,
+    and keep each one's fastest result: interleaving spreads a noisy machine's slow spells
+    over all the columns of a row instead of one."""
+    best = [math.inf] * len(timers)
+    for _ in range(repeat):
+        best = [min(b, timer()) for b, timer in zip(best, timers, strict=True)]
+    return best

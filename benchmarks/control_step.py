@@ -12,15 +12,21 @@ the package given with ``--versions NAME=DIR``, whose Trainer is timed in a subp
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 import time
+from functools import partial
 
 import torch
 
 sys.path.insert(0, os.path.dirname(__file__))
-from _common import machine, parse_versions, print_table, time_in_version  # noqa: E402
+from _common import (  # noqa: E402
+    fastest_interleaved,
+    machine,
+    parse_versions,
+    print_table,
+    time_in_version,
+)
 
 
 def trainer_ms(algo: str, B: int, episodes: int) -> float:
@@ -76,16 +82,15 @@ def main() -> None:
     rows = []
     for algo in ("sac", "mlac"):
         for B in args.batch:
-            t = b = math.inf
-            others = [math.inf] * len(versions)
-            for _ in range(args.repeat):
-                t = min(t, trainer_ms(algo, B, args.episodes))
-                b = min(b, loop_ms(algo, B, args.episodes))
-                w = [algo, str(B), str(args.episodes)]
-                others = [
-                    min(o, time_in_version(__file__, src, w))
-                    for o, (_, src) in zip(others, versions, strict=True)
+            w = [algo, str(B), str(args.episodes)]
+            t, b, *others = fastest_interleaved(
+                args.repeat,
+                [
+                    partial(trainer_ms, algo, B, args.episodes),
+                    partial(loop_ms, algo, B, args.episodes),
                 ]
+                + [partial(time_in_version, __file__, src, w) for _, src in versions],
+            )
             rows.append(
                 [algo, B, f"{t:.2f}", f"{b:.2f} ({b / t:.2f}x)"]
                 + [f"{o:.2f} ({o / t:.2f}x)" for o in others]

@@ -16,14 +16,15 @@ needs, on the same shapes, without anything around them.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
+from functools import partial
 
 import torch
 
 sys.path.insert(0, os.path.dirname(__file__))
 from _common import (  # noqa: E402
+    fastest_interleaved,
     machine,
     parse_versions,
     print_table,
@@ -122,14 +123,12 @@ def main() -> None:
     rows = []
     for algo in ("dyna_sac", "dyna_mlac"):
         for B in args.batch:
-            # Interleaved repeats, the fastest of each kept: the machine is shared and noisy.
-            tb, others = math.inf, [math.inf] * len(versions)
-            for _ in range(args.repeat):
-                tb = min(tb, batched_us(algo, B))
-                others = [
-                    min(o, time_in_version(__file__, src, [algo, str(B)]))
-                    for o, (_, src) in zip(others, versions, strict=True)
-                ]
+            w = [algo, str(B)]
+            tb, *others = fastest_interleaved(
+                args.repeat,
+                [partial(batched_us, algo, B)]
+                + [partial(time_in_version, __file__, src, w) for _, src in versions],
+            )
             tl = loop_us(algo, B)
             tf = floor_us(algo, B)
             rows.append(

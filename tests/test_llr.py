@@ -258,11 +258,19 @@ def test_l5_insert_stream_matches_reference(weighting, smoothing):
         assert m.count[b].item() == refs[b].count
 
 
+def filled(m: LLR, rng, inserts: int) -> LLR:
+    """``m`` after ``inserts`` random insertions (inputs in n dims, outputs in ℓ)."""
+    for _ in range(inserts):
+        m.insert(
+            t(rng.normal(size=(m.batch_size, m.in_dim))),
+            t(rng.normal(size=(m.batch_size, m.out_dim))),
+        )
+    return m
+
+
 def test_l5_simultaneous_uniform_is_one_fit_and_inputs_unchanged():
     rng = np.random.default_rng(3)
-    m = LLR(1, 40, 2, 1, 8)
-    for _ in range(20):
-        m.insert(t(rng.normal(size=(1, 2))), t(rng.normal(size=(1, 1))))
+    m = filled(LLR(1, 40, 2, 1, 8), rng, 20)
     x = t(rng.normal(size=(1, 2)))
     r = m.query(x)
     rows = r.indices[0][r.valid[0]]
@@ -430,9 +438,7 @@ def test_insert_fast_paths_equal_the_masked_path(weighting, smoothing):
 
 def test_repeated_query_is_reused_only_while_the_memory_is_unchanged():
     rng = np.random.default_rng(2)
-    m = LLR(2, 30, 2, 1, 5)
-    for _ in range(20):
-        m.insert(t(rng.normal(size=(2, 2))), t(rng.normal(size=(2, 1))))
+    m = filled(LLR(2, 30, 2, 1, 5), rng, 20)
     x = t(rng.normal(size=(2, 2)))
     first = m.query(x)
     assert m.query(x.clone()) is first  # same points, unchanged memory: the kept answer
