@@ -470,6 +470,14 @@ class LLR(nn.Module):
             self._consts[key] = t
         return t
 
+    def _arange(self, n: int, device) -> torch.Tensor:
+        """Cached ``torch.arange(n)`` (row and slot numbers for the masks of the search)."""
+        key = ("arange", n, device)
+        t = self._consts.get(key)
+        if t is None:
+            t = self._consts[key] = torch.arange(n, device=device)
+        return t
+
     def _search(self, q: torch.Tensor):
         """kNN over the filled rows. q: [B, M, n] detached → (dist, idx, valid) each [B, M, k]."""
         _B, N, k = self.batch_size, self.capacity, self.k
@@ -482,14 +490,15 @@ class LLR(nn.Module):
                 self._const("valid", q.shape[1], q.device),
                 self._const("k_eff", 0, q.device),
             )
-        filled = torch.arange(N, device=q.device)[None, :] < self.count[:, None]  # [B, N]
-        d = d.masked_fill(~filled[:, None, :], math.inf)
+        # d and dist are fresh tensors: mask them in place (no copies of [B, M, N]).
+        unfilled = self._arange(N, q.device)[None, :] >= self.count[:, None]  # [B, N]
+        d.masked_fill_(unfilled[:, None, :], math.inf)
         dist, idx = d.topk(k, dim=-1, largest=False, sorted=True)
         answers = self.count > self.min_samples
         k_eff = torch.where(answers, self.count.clamp(max=k), torch.zeros_like(self.count))
-        valid = torch.arange(k, device=q.device)[None, :] < k_eff[:, None]  # [B, k]
-        valid = valid[:, None, :].expand(-1, q.shape[1], -1)
-        dist = dist.masked_fill(~valid, math.inf)
+        slots = self._arange(k, q.device)[None, None, :]
+        dist.masked_fill_(slots >= k_eff[:, None, None], math.inf)
+        valid = (slots < k_eff[:, None, None]).expand(-1, q.shape[1], -1)  # [B, M, k]
         return dist, idx, valid, k_eff
 
     def _weights(self, dist: torch.Tensor, valid: torch.Tensor) -> torch.Tensor | None:

@@ -89,10 +89,11 @@ def critic_td_update(
     critic.set_traces(query.indices, valid)
     critic.set_traces(pos[:, None], (pos >= 0)[:, None])
     step = alpha * delta * critic.traces  # [B, N]
-    # The new sample already holds the full target V + δ: u_pos = 0 (§7.1 step 6).
-    keep = torch.ones_like(step).scatter_(1, pos.clamp(min=0)[:, None], 0.0)
-    keep = torch.where((pos >= 0)[:, None], keep, torch.ones_like(keep))
-    step = step * keep
+    # The new sample already holds the full target V + δ: u_pos = 0 (§7.1 step 6). Only the
+    # slot's entry is multiplied by 0 (by 1 for a rejected sample, which rewrites row 0
+    # unchanged) instead of the whole row by a [B, N] keep-mask: the same bits, 2 ops not 4.
+    row = pos.clamp(min=0)[:, None]
+    step.scatter_(1, row, step.gather(1, row) * (pos < 0)[:, None])
     if mask is not None:
         step = step * mask[:, None]
     critic.llr.add_all(step, critic.low, critic.high, validate=False)
