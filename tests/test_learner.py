@@ -1,5 +1,7 @@
 """ActorCriticLearner and its torchrl Trainer: protocol, determinism, batch invariance, learning."""
 
+import gc
+
 import pytest
 import torch
 
@@ -78,6 +80,41 @@ def test_trainer_matches_plain_loop_mlac():
     curves, learner = plain_loop("mlac", [1, 2], 2, setting="normal")
     assert torch.equal(trainer.learning_curves, curves)
     assert torch.equal(trainer.learner.model.llr.outputs, learner.model.llr.outputs)
+
+
+def test_trainer_logs_floats_and_keeps_no_tensor_per_step():
+    """torchrl's own loss logging keeps a 0-dim tensor per key and step for the whole run (they
+    fragmented the heap: an MLAC run grew by GBs); the trainer logs Python floats instead."""
+    from torchrl.trainers import TrainerHookBase
+
+    def live_tensors():
+        gc.collect()
+        return sum(issubclass(type(o), torch.Tensor) for o in gc.get_objects())
+
+    counts = []
+
+    class Census(TrainerHookBase):
+        def __call__(self, batch=None):
+            counts.append(live_tensors() if len(counts) in (99, 299) else None)
+
+        def state_dict(self):
+            return {}
+
+        def load_state_dict(self, state_dict):
+            pass
+
+        def register(self, trainer, name="census"):
+            trainer.register_op("post_steps", self)
+
+    trainer = make_trainer("mlac", 2, [0, 1], setting="hard", episodes=3)
+    Census().register(trainer)
+    trainer.train()
+    log = trainer._log_dict
+    assert len(log["td_error_abs"]) == len(log["actor_step_abs"]) == 300
+    assert all(type(v) is float for v in log["td_error_abs"] + log["actor_step_abs"])
+    assert log["optim_steps"][-1] == 300
+    # 200 more steps: at most a tensor per episode more (the greedy curves), none per step.
+    assert counts[299] - counts[99] <= 2
 
 
 @pytest.mark.parametrize("algorithm", ["sac", "mlac"])

@@ -103,6 +103,8 @@ class LLRActorCriticTrainer(Trainer):
         progress_bar: tqdm progress over frames.
         log_interval: frames between logged values.
         **trainer_kwargs: passed on to :class:`torchrl.trainers.Trainer` (e.g. checkpointing).
+            Unless ``auto_log_optim_steps`` is given, torchrl's own loss logging is replaced by
+            a ``post_optim_complete_log`` op that logs the same keys as Python floats.
     """
 
     def __init__(
@@ -145,6 +147,12 @@ class LLRActorCriticTrainer(Trainer):
                 **vars(env.constants),
             )
         total = B * max_steps * episodes
+        # torchrl's own per-step loss logging keeps every value as a 0-dim tensor in
+        # ``_log_dict`` for the whole run; those long-lived 8-byte tensors, allocated between
+        # each step's large temporaries, fragment the heap (an MLAC run grew by ~120 MB per
+        # 1000 steps at B = 32). The metrics are logged as Python floats instead.
+        own_metrics = "auto_log_optim_steps" not in trainer_kwargs
+        trainer_kwargs.setdefault("auto_log_optim_steps", False)
         collector = Collector(
             env,
             learner.policy_module(),
@@ -165,6 +173,8 @@ class LLRActorCriticTrainer(Trainer):
             log_interval=log_interval,
             **trainer_kwargs,
         )
+        if own_metrics:
+            self.register_op("post_optim_complete_log", _metrics_as_floats)
         self.learner = learner
         self.episodes = episodes
         self.max_steps = max_steps
@@ -178,6 +188,15 @@ class LLRActorCriticTrainer(Trainer):
     def learning_curves(self) -> torch.Tensor:
         """Greedy return after each learning episode: [B, E]."""
         return self.evaluator.curves
+
+
+def _metrics_as_floats(optim_steps: int, average_losses: TensorDictBase | None) -> dict:
+    """The step's metrics (``td_error_abs``, ``actor_step_abs``) and ``optim_steps`` for the
+    Trainer's log, as Python floats."""
+    out = {"optim_steps": optim_steps}
+    if average_losses is not None:
+        out.update({key: float(value) for key, value in average_losses.items()})
+    return out
 
 
 def make_trainer(
