@@ -47,18 +47,22 @@ def bench(B: int, name: str, dtype, loop: bool) -> tuple[float, float]:
         else [full_memory(B, size, dtype)]
     )
     bs = 1 if loop else B
-    x = (torch.rand(bs, n, generator=g, dtype=torch.float64) * 20 - 10).to(dtype)
+    xs = [(torch.rand(bs, n, generator=g, dtype=torch.float64) * 20 - 10).to(dtype) for _ in "ab"]
+    x = xs[0]
     y = torch.randn(bs, l, generator=g, dtype=torch.float64).to(dtype)
 
     def query():
-        for m in mems:
-            m.query(x, diagnostics=name == "model")
+        # Two query sets in turn: asking again at the last points of an unchanged memory would
+        # time the memory's memo of its last answer instead of a search and a fit.
+        for q in xs:
+            for m in mems:
+                m.query(q, diagnostics=name == "model")
 
     def insert():
         for m in mems:
             m.insert(x, y)
 
-    return time_per_call(query) / B * 1e6, time_per_call(insert) / B * 1e6
+    return time_per_call(query) / (2 * B) * 1e6, time_per_call(insert) / B * 1e6
 
 
 def main() -> None:

@@ -29,8 +29,22 @@ from torch.utils._python_dispatch import TorchDispatchMode
 sys.path.insert(0, os.path.dirname(__file__))
 from _common import machine  # noqa: E402
 
-SEARCH = ("aten::_cdist_forward", "aten::topk")
-FITS = ("aten::linalg_lstsq", "aten::linalg_solve_ex", "aten::linalg_lu_factor_ex")
+SEARCH = ("aten::cdist", "aten::_cdist_forward", "aten::topk")
+FITS = ("aten::linalg_lstsq", "aten::linalg_solve", "aten::linalg_solve_ex")
+
+
+def _outermost_total(events, names) -> float:
+    """Total CPU time (children included) of the calls of ``names`` not nested in another one
+    of them: an op and the ops it calls (lstsq's copies and per-matrix selects) counted once."""
+    total = 0.0
+    for e in events:
+        if e.name in names:
+            parent = e.cpu_parent
+            while parent is not None and parent.name not in names:
+                parent = parent.cpu_parent
+            if parent is None:
+                total += e.cpu_time_total
+    return total
 
 
 class _CountOps(TorchDispatchMode):
@@ -82,19 +96,9 @@ def op_profile(fn, updates: int, top: int) -> list[str]:
             fn()
     events = prof.key_averages()
     total = sum(e.self_cpu_time_total for e in events)
-    groups = {"search": 0.0, "fits": 0.0}
-    for e in events:
-        if e.key in SEARCH:
-            groups["search"] += e.cpu_time_total
-        elif e.key in FITS and e.cpu_time_total > 0:
-            groups["fits"] += e.self_cpu_time_total
-    # lstsq's children (copies, per-matrix selects) belong to the fits: take its total once.
-    lstsq = [e for e in events if e.key == "aten::linalg_lstsq"]
-    if lstsq:
-        groups["fits"] = max(e.cpu_time_total for e in lstsq) + sum(
-            e.cpu_time_total for e in events if e.key in FITS[1:]
-        )
-    other = total - groups["search"] - groups["fits"]
+    search = _outermost_total(prof.events(), SEARCH)
+    fits = _outermost_total(prof.events(), FITS)
+    other = total - search - fits
     lines = [
         f"profiled total {total / updates:.0f} µs per update; dispatched aten ops per update: "
         f"{sum(counter.ops.values())}",
@@ -103,8 +107,8 @@ def op_profile(fn, updates: int, top: int) -> list[str]:
         "|---|---|---|",
     ]
     for name, t in (
-        ("neighbour search (cdist + topk)", groups["search"]),
-        ("fits (lstsq, solve)", groups["fits"]),
+        ("neighbour search (cdist + topk)", search),
+        ("fits (lstsq, solve)", fits),
         ("everything else", other),
     ):
         lines.append(f"| {name} | {t / updates:.0f} | {t / total:.0%} |")

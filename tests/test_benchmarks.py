@@ -21,3 +21,57 @@ def test_cuda_check_dry_run_on_cpu_agrees_exactly(tmp_path):
         assert all(c in ("–", "0.0e+00") for c in cells[3:]), line
     throughput = [line for line in text.splitlines() if line.startswith("| float")]
     assert len(throughput) == 5  # 2 dtypes × 2 batch sizes + the CPU reference
+
+
+def _bench_module(name):
+    import importlib
+
+    sys.path.insert(0, os.path.join(ROOT, "benchmarks"))
+    try:
+        return importlib.import_module(name)
+    finally:
+        sys.path.pop(0)
+
+
+def test_sweep_cell_grid_estimate_sums_the_full_grid():
+    from dynamlac_torch.experiments.grids import figure_cells
+
+    sweep_cell = _bench_module("sweep_cell")
+    cells = figure_cells("fig2a", "full")
+    # 1 s per learner-episode everywhere: the grid is Σ episodes × 32 seeds on 2 cores.
+    flat = {("sac", None): 1.0, ("mlac", None): 1.0}
+    flat.update({(a, p): 1.0 for a in ("dyna_sac", "dyna_mlac") for p in (4, 32)})
+    expected = sum(c.episodes for c in cells) * 32 / 2 / 3600
+    assert abs(sweep_cell.grid_estimate_h(flat) - expected) < 1e-12
+    # Cost P seconds at P (a line through (4, 4) and (32, 32)): Dyna cells cost E × P each.
+    linear = {("sac", None): 0.0, ("mlac", None): 0.0}
+    linear.update({(a, p): float(p) for a in ("dyna_sac", "dyna_mlac") for p in (4, 32)})
+    expected = sum(c.episodes * c.planning_steps for c in cells if c.planning_steps) * 32 / 7200
+    assert abs(sweep_cell.grid_estimate_h(linear) - expected) < 1e-9
+
+
+def test_sweep_cell_rejects_bad_plan():
+    script = os.path.join(ROOT, "benchmarks", "sweep_cell.py")
+    res = subprocess.run(
+        [sys.executable, script, "--plan", "8", "4"], cwd=ROOT, capture_output=True, text=True
+    )
+    assert res.returncode != 0 and "--plan" in res.stderr
+
+
+def test_profiles_split_search_fits_and_the_rest():
+    import torch
+
+    profiles = _bench_module("profiles")
+    q, X = torch.rand(4, 1, 2, dtype=torch.float64), torch.rand(4, 50, 2, dtype=torch.float64)
+    A, b = torch.rand(4, 8, 3, dtype=torch.float64), torch.rand(4, 8, 1, dtype=torch.float64)
+
+    def update():
+        torch.cdist(q, X, compute_mode="donot_use_mm_for_euclid_dist").topk(5, largest=False)
+        torch.linalg.lstsq(A, b, driver="gels")
+        (q + 1.0).sum()
+
+    lines = profiles.op_profile(update, updates=3, top=4)
+    assert lines[0].endswith("dispatched aten ops per update: 5")  # cdist, topk, lstsq, add, sum
+    parts = {row.split("|")[1].strip(): row for row in lines if row.startswith("| ")}
+    for part in ("neighbour search (cdist + topk)", "fits (lstsq, solve)", "everything else"):
+        assert float(parts[part].split("|")[2]) > 0, part
