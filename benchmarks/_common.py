@@ -59,10 +59,15 @@ def print_table(title: str, header: list[str], rows: list[list], out: str | None
     text = "\n".join(lines) + "\n"
     print(text, flush=True)
     if out:
-        with open(out + ".tmp", "w") as f:
-            f.write(text)
-        os.replace(out + ".tmp", out)
+        write_atomic(out, text)
     return text
+
+
+def write_atomic(path: str, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and a rename (never half a file)."""
+    with open(path + ".tmp", "w") as f:
+        f.write(text)
+    os.replace(path + ".tmp", path)
 
 
 def parse_versions(specs: list[str]) -> list[tuple[str, str]]:

@@ -27,7 +27,7 @@ import time
 import torch
 
 sys.path.insert(0, os.path.dirname(__file__))
-from _common import machine, print_table  # noqa: E402
+from _common import machine, print_table, write_atomic  # noqa: E402
 from llr import SIZES, full_memory  # noqa: E402
 from planning import planner_for  # noqa: E402
 
@@ -207,9 +207,7 @@ def main() -> None:
         throughput(device, args.batches, args.base),
     )
     if args.out:
-        with open(args.out + ".tmp", "w") as f:
-            f.write(text)
-        os.replace(args.out + ".tmp", args.out)
+        write_atomic(args.out, text)
 
 
 if __name__ == "__main__":

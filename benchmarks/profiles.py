@@ -27,7 +27,7 @@ from torch.profiler import ProfilerActivity, profile
 from torch.utils._python_dispatch import TorchDispatchMode
 
 sys.path.insert(0, os.path.dirname(__file__))
-from _common import machine  # noqa: E402
+from _common import machine, write_atomic  # noqa: E402
 
 SEARCH = ("aten::cdist", "aten::_cdist_forward", "aten::topk")
 FITS = ("aten::linalg_lstsq", "aten::linalg_solve", "aten::linalg_solve_ex")
@@ -172,9 +172,7 @@ def main() -> None:
     text = "\n".join(out)
     print(text)
     if args.out:
-        with open(args.out + ".tmp", "w") as f:
-            f.write(text)
-        os.replace(args.out + ".tmp", args.out)
+        write_atomic(args.out, text)
 
 
 if __name__ == "__main__":
