@@ -47,7 +47,9 @@ def bench(B: int, name: str, dtype, loop: bool) -> tuple[float, float]:
         else [full_memory(B, size, dtype)]
     )
     bs = 1 if loop else B
-    xs = [(torch.rand(bs, n, generator=g, dtype=torch.float64) * 20 - 10).to(dtype) for _ in range(2)]
+    xs = [
+        (torch.rand(bs, n, generator=g, dtype=torch.float64) * 20 - 10).to(dtype) for _ in range(2)
+    ]
     x = xs[0]
     y = torch.randn(bs, l, generator=g, dtype=torch.float64).to(dtype)
 
