@@ -1,4 +1,5 @@
-"""The prepared GPU script, as a small dry run on the CPU (where every difference must be 0)."""
+"""The benchmark scripts: the prepared GPU script as a small CPU dry run (every difference
+must be 0), and the helpers the other scripts are built from."""
 
 import os
 import subprocess
@@ -75,3 +76,28 @@ def test_profiles_split_search_fits_and_the_rest():
     parts = {row.split("|")[1].strip(): row for row in lines if row.startswith("| ")}
     for part in ("neighbour search (cdist + topk)", "fits (lstsq, solve)", "everything else"):
         assert float(parts[part].split("|")[2]) > 0, part
+
+
+def test_compile_benchmark_reports_exactness():
+    import torch
+
+    compile_bench = _bench_module("compile")
+    a = [torch.tensor([1.0, 2.0], dtype=torch.float64)]
+    assert compile_bench.compare(a, [a[0].clone()]) == (True, 0.0)
+    same, diff = compile_bench.compare(a, [a[0] + torch.tensor([0.0, 2.0**-51])])
+    assert not same and diff == 2.0**-51
+    # The eager backend only traces (no code generation): its pieces must agree bit for bit.
+    out = os.path.join(ROOT, "benchmarks", "compile.py")
+    args = ["--backend", "eager", "--batch", "2", "--updates", "2", "--rows", "rk4", "dyna_sac"]
+    res = subprocess.run(
+        [sys.executable, out, *args], cwd=ROOT, capture_output=True, text=True, check=True
+    )
+    rows = [line for line in res.stdout.splitlines() if line.startswith("| ") and "µs" in line]
+    assert len(rows) == 2
+    for row in rows:
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        assert cells[4] == "True" and float(cells[5]) == 0.0, row
+    bad = subprocess.run(
+        [sys.executable, out, "--rows", "nope"], cwd=ROOT, capture_output=True, text=True
+    )
+    assert bad.returncode != 0 and "--rows" in bad.stderr
