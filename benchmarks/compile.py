@@ -56,7 +56,8 @@ def compiled_row(name: str, per: int, eager_fn, compiled_fn, outputs, warmup: in
 
 
 def planner_state(planner) -> list[torch.Tensor]:
-    """Every buffer a planning update writes (memories, relevances, traces, rollout state)."""
+    """Every buffer a planning update writes: the memories, their relevances and the rollout
+    state (simulated updates leave the critic's traces alone)."""
     lrn = planner.learner
     out = [planner.state, planner.steps.to(planner.state.dtype)]
     for m in (lrn.actor.llr, lrn.critic.llr, lrn.model.llr):
@@ -153,6 +154,8 @@ def main() -> None:
     args = ap.parse_args()
     if args.updates < 1:
         raise SystemExit(f"--updates must be >= 1, got {args.updates}")
+    if args.batch < 1:
+        raise SystemExit(f"--batch must be >= 1, got {args.batch}")
     torch.set_num_threads(1)
     builders = {
         "dyna_sac": lambda: planning_row("dyna_sac", args.batch, args.updates, args.backend),

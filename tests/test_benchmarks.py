@@ -87,10 +87,10 @@ def test_compile_benchmark_reports_exactness():
     same, diff = compile_bench.compare(a, [a[0] + torch.tensor([0.0, 2.0**-51])])
     assert not same and diff == 2.0**-51
     # The eager backend only traces (no code generation): its pieces must agree bit for bit.
-    out = os.path.join(ROOT, "benchmarks", "compile.py")
+    script = os.path.join(ROOT, "benchmarks", "compile.py")
     args = ["--backend", "eager", "--batch", "2", "--updates", "2", "--rows", "rk4", "dyna_sac"]
     res = subprocess.run(
-        [sys.executable, out, *args], cwd=ROOT, capture_output=True, text=True, check=True
+        [sys.executable, script, *args], cwd=ROOT, capture_output=True, text=True, check=True
     )
     rows = [line for line in res.stdout.splitlines() if line.startswith("| ") and "µs" in line]
     assert len(rows) == 2
@@ -98,6 +98,6 @@ def test_compile_benchmark_reports_exactness():
         cells = [c.strip() for c in row.strip("|").split("|")]
         assert cells[4] == "True" and float(cells[5]) == 0.0, row
     bad = subprocess.run(
-        [sys.executable, out, "--rows", "nope"], cwd=ROOT, capture_output=True, text=True
+        [sys.executable, script, "--rows", "nope"], cwd=ROOT, capture_output=True, text=True
     )
     assert bad.returncode != 0 and "--rows" in bad.stderr
