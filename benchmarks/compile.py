@@ -156,6 +156,9 @@ def main() -> None:
         raise SystemExit(f"--updates must be >= 1, got {args.updates}")
     if args.batch < 1:
         raise SystemExit(f"--batch must be >= 1, got {args.batch}")
+    backends = torch._dynamo.list_backends(exclude_tags=())
+    if args.backend not in backends:
+        raise SystemExit(f"--backend must be one of {backends}, got {args.backend!r}")
     torch.set_num_threads(1)
     builders = {
         "dyna_sac": lambda: planning_row("dyna_sac", args.batch, args.updates, args.backend),

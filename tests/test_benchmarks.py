@@ -101,3 +101,7 @@ def test_compile_benchmark_reports_exactness():
         [sys.executable, script, "--rows", "nope"], cwd=ROOT, capture_output=True, text=True
     )
     assert bad.returncode != 0 and "--rows" in bad.stderr
+    bad = subprocess.run(
+        [sys.executable, script, "--backend", "nope"], cwd=ROOT, capture_output=True, text=True
+    )
+    assert bad.returncode != 0 and "--backend" in bad.stderr
