@@ -55,6 +55,8 @@ class Actor(nn.Module):
             ridge=params.ridge,
             smoothing=params.smoothing,
             min_samples_factor=params.min_samples_factor,
+            search=params.search,
+            tree_rebuild_every=params.tree_rebuild_every,
             dtype=dtype,
             device=device,
         )
@@ -144,6 +146,8 @@ class Critic(nn.Module):
             ridge=params.ridge,
             smoothing=params.smoothing,
             min_samples_factor=params.min_samples_factor,
+            search=params.search,
+            tree_rebuild_every=params.tree_rebuild_every,
             dtype=dtype,
             device=device,
         )

@@ -113,6 +113,9 @@ class ActorCriticLearner(nn.Module):
         self.started_episode = torch.zeros(B, dtype=torch.bool, device=device)
         #: [B] learners whose last real transition closed an episode with the reference rule.
         self.skip_planning = torch.zeros(B, dtype=torch.bool, device=device)
+        #: ``action_timing="before_planning"``: the next step's (π(s'), ε, s', usable) chosen by
+        #: :meth:`update`, before the planner changed the actor; None otherwise.
+        self.pending_action: tuple[torch.Tensor, ...] | None = None
 
     # -- acting ---------------------------------------------------------------------------------
     def normalize(self, s: torch.Tensor) -> torch.Tensor:
@@ -144,7 +147,15 @@ class ActorCriticLearner(nn.Module):
             action [B, 1] = clamp(π(s) + ε, ±u_max), action_mean π(s) [B, 1], ε [B, 1] unclipped.
         """
         mean = self.greedy(obs)
-        eps = self.params.sigma * self.act_noise.next()[:, None]
+        if self.pending_action is not None:
+            # Chosen before planning (the reference's Dyna-MLAC): the noise was drawn then, and
+            # the mean stands where this is the state it was chosen at (not after a reset).
+            p_mean, eps, p_obs, usable = self.pending_action
+            self.pending_action = None
+            use = usable & (obs == p_obs).all(dim=-1)
+            mean = torch.where(use[:, None], p_mean, mean)
+        else:
+            eps = self.params.sigma * self.act_noise.next()[:, None]
         return (mean + eps).clamp(-self.u_max, self.u_max), mean, eps
 
     def policy_module(self) -> TensorDictModule:
@@ -251,6 +262,11 @@ class ActorCriticLearner(nn.Module):
         self.episode_step = torch.where(
             done, torch.zeros_like(self.episode_step), self.episode_step + 1
         )
+        if p.action_timing == "before_planning":
+            # One draw per real step as always, only earlier; after an episode's last step the
+            # next state is a reset one, so there only the noise is kept.
+            eps = p.sigma * self.act_noise.next()[:, None]
+            self.pending_action = (self.greedy(next_obs), eps, next_obs.clone(), ~done)
         return {"td_error": delta, "actor_step": step}
 
     def mlac_actor_step(self, s_n, a, alpha, gamma, gradient, query, mask=None) -> torch.Tensor:
@@ -278,12 +294,17 @@ class ActorCriticLearner(nn.Module):
             "act_noise": self.act_noise.state_dict(),
             "started_episode": self.started_episode.clone(),
             "skip_planning": self.skip_planning.clone(),
+            "pending_action": None
+            if self.pending_action is None
+            else tuple(t.clone() for t in self.pending_action),
         }
 
     def set_extra_state(self, state: dict) -> None:
         self.act_noise.load_state_dict(state["act_noise"])
         self.started_episode = state["started_episode"].clone()
         self.skip_planning = state["skip_planning"].clone()
+        pending = state.get("pending_action")  # absent in checkpoints of older versions
+        self.pending_action = None if pending is None else tuple(t.clone() for t in pending)
 
 
 class _Method(nn.Module):

@@ -31,6 +31,7 @@ __all__ = ["LLR", "LLRQuery"]
 
 WEIGHTINGS = ("uniform", "gaussian")
 SMOOTHINGS = ("simultaneous", "sequential")
+SEARCHES = ("exact", "reference_tree")
 
 
 @dataclass
@@ -122,11 +123,21 @@ class LLR(nn.Module):
         smoothing: ``"simultaneous"`` (default) or ``"sequential"`` neighbour smoothing on insert.
         bandwidth_offset: > 0, added to the largest neighbour distance for the Gaussian bandwidth.
         min_samples_factor: a memory answers only when count > factor·n (default 4).
+        search: ``"exact"`` (default: brute force over the current rows) or
+            ``"reference_tree"``, the reference's stale kd-tree: neighbours are *selected* among
+            a snapshot of the inputs taken after every ``tree_rebuild_every``-th stored sample
+            (rejected samples do not count), while distances, weights, fits, smoothing and
+            relevances read the *current* rows. The newest samples since the snapshot are
+            invisible, and a row replaced since then is found at its old place but answers with
+            its new (x, y). With ``tree_rebuild_every=1`` it equals exact search bit for bit.
+        tree_rebuild_every: ≥ 1, stored samples between snapshots (``"reference_tree"`` only).
         dtype: float dtype of the memory and of every query.
         device: torch device.
 
     Buffers:
-        inputs [B, N, n], outputs [B, N, ℓ], relevance [B, N], count [B] (int64).
+        inputs [B, N, n], outputs [B, N, ℓ], relevance [B, N], count [B] (int64); with
+        ``search="reference_tree"`` also tree_inputs [B, N, n] (the snapshot), tree_count [B]
+        (rows it holds) and tree_pending [B] (samples stored since it was taken).
     """
 
     inputs: torch.Tensor
@@ -147,6 +158,8 @@ class LLR(nn.Module):
         smoothing: str = "simultaneous",
         bandwidth_offset: float = 0.01,
         min_samples_factor: int = 4,
+        search: str = "exact",
+        tree_rebuild_every: int = 5,
         dtype: torch.dtype = torch.float64,
         device: torch.device | str | None = None,
     ) -> None:
@@ -165,6 +178,8 @@ class LLR(nn.Module):
         self.smoothing = check_choice("smoothing", smoothing, SMOOTHINGS)
         self.bandwidth_offset = check_positive("bandwidth_offset", bandwidth_offset)
         self.min_samples_factor = check_int("min_samples_factor", min_samples_factor, 0)
+        self.search = check_choice("search", search, SEARCHES)
+        self.tree_rebuild_every = check_int("tree_rebuild_every", tree_rebuild_every, 1)
         if dtype not in (torch.float32, torch.float64):
             raise TypeError(f"dtype must be torch.float32 or torch.float64, got {dtype}")
         self.dtype = dtype
@@ -173,6 +188,11 @@ class LLR(nn.Module):
         self.register_buffer("outputs", torch.zeros(B, N, out_dim, dtype=dtype, device=device))
         self.register_buffer("relevance", torch.zeros(B, N, dtype=dtype, device=device))
         self.register_buffer("count", torch.zeros(B, dtype=torch.int64, device=device))
+        if self.search == "reference_tree":
+            # Registered only in this mode, so the default state_dict is unchanged.
+            self.register_buffer("tree_inputs", torch.zeros_like(self.inputs))
+            self.register_buffer("tree_count", torch.zeros_like(self.count))
+            self.register_buffer("tree_pending", torch.zeros_like(self.count))
         # Host-side cache: once every memory is full (and so answers with k_eff = k), the
         # neighbour search needs no masks. Counts never decrease except through reset() and
         # load_state_dict(), which clear it.
@@ -184,6 +204,11 @@ class LLR(nn.Module):
         return (
             f"B={self.batch_size}, N={self.capacity}, n={self.in_dim}, l={self.out_dim}, "
             f"k={self.k}, weighting={self.weighting!r}, smoothing={self.smoothing!r}"
+            + (
+                f", search='reference_tree', tree_rebuild_every={self.tree_rebuild_every}"
+                if self.search == "reference_tree"
+                else ""
+            )
         )
 
     @property
@@ -325,7 +350,18 @@ class LLR(nn.Module):
         _scatter_rows(self.inputs, row, ok, x.unsqueeze(1))
         _scatter_rows(self.outputs, row, ok, y.unsqueeze(1))
         _scatter_rows(self.relevance.unsqueeze(-1), row, ok, rel_new[:, None, None])
+        if self.search == "reference_tree":
+            self._update_tree(accept)
         return pos
+
+    def _update_tree(self, stored: torch.Tensor) -> None:
+        """Count the stored samples [B] bool and re-snapshot the memories that reached
+        ``tree_rebuild_every`` of them (the reference's periodic kd-tree rebuild)."""
+        self.tree_pending.add_(stored.to(self.tree_pending.dtype))
+        rebuild = self.tree_pending >= self.tree_rebuild_every
+        self.tree_inputs.copy_(torch.where(rebuild[:, None, None], self.inputs, self.tree_inputs))
+        self.tree_count.copy_(torch.where(rebuild, self.count, self.tree_count))
+        self.tree_pending.masked_fill_(rebuild, 0)
 
     def _insert_some(self, mask: torch.Tensor, x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
         """:meth:`insert` for the learners in ``mask`` [B] only, on a compact copy of theirs."""
@@ -432,6 +468,10 @@ class LLR(nn.Module):
         self.outputs.mul_(keep[:, None, None])
         self.relevance.mul_(keep[:, None])
         self.count.mul_(keep)
+        if self.search == "reference_tree":
+            self.tree_inputs.mul_(keep[:, None, None])
+            self.tree_count.mul_(keep)
+            self.tree_pending.mul_(keep)
 
     # ------------------------------------------------------------------------------------------
     # Internals (shapes with an explicit M axis)
@@ -449,11 +489,14 @@ class LLR(nn.Module):
         return super()._load_from_state_dict(*args, **kwargs)
 
     def _is_ready(self) -> bool:
-        """Every memory is full and answers: count = N > min_samples for all learners."""
+        """Every memory is full and answers: count = N > min_samples for all learners (and, for
+        the stale tree, every snapshot holds at least k rows, so that k_eff = k)."""
         if not self._ready:
             self._ready = self.capacity > self.min_samples and bool(
                 (self.count >= self.capacity).all()
             )
+            if self._ready and self.search == "reference_tree":
+                self._ready = bool((self.tree_count >= self.k).all())
         return self._ready
 
     def _const(self, name: str, M: int, device) -> torch.Tensor:
@@ -480,6 +523,8 @@ class LLR(nn.Module):
 
     def _search(self, q: torch.Tensor):
         """kNN over the filled rows. q: [B, M, n] detached → (dist, idx, valid) each [B, M, k]."""
+        if self.search == "reference_tree":
+            return self._search_tree(q)
         _B, N, k = self.batch_size, self.capacity, self.k
         d = torch.cdist(q, self.inputs, compute_mode="donot_use_mm_for_euclid_dist")  # [B, M, N]
         if self._is_ready():
@@ -499,6 +544,31 @@ class LLR(nn.Module):
         slots = self._arange(k, q.device)[None, None, :]
         dist.masked_fill_(slots >= k_eff[:, None, None], math.inf)
         valid = (slots < k_eff[:, None, None]).expand(-1, q.shape[1], -1)  # [B, M, k]
+        return dist, idx, valid, k_eff
+
+    def _search_tree(self, q: torch.Tensor):
+        """The stale-tree kNN: select among the snapshot's rows by the snapshot's coordinates,
+        then measure the distances [B, M, k] to the *current* rows (SPEC.md §15)."""
+        N, k = self.capacity, self.k
+        d = torch.cdist(q, self.tree_inputs, compute_mode="donot_use_mm_for_euclid_dist")
+        ready = self._is_ready()
+        if not ready:
+            unseen = self._arange(N, q.device)[None, :] >= self.tree_count[:, None]  # [B, N]
+            d.masked_fill_(unseen[:, None, :], math.inf)
+        idx = d.topk(k, dim=-1, largest=False, sorted=True).indices
+        xk = _gather_rows(self.inputs, idx)  # current rows [B, M, k, n]
+        dist = torch.cdist(
+            q.unsqueeze(-2), xk, compute_mode="donot_use_mm_for_euclid_dist"
+        ).squeeze(-2)
+        if ready:
+            return dist, idx, self._const("valid", q.shape[1], q.device), self._const(
+                "k_eff", 0, q.device
+            )
+        answers = (self.count > self.min_samples) & (self.tree_count > 0)
+        k_eff = torch.where(answers, self.tree_count.clamp(max=k), torch.zeros_like(self.count))
+        slots = self._arange(k, q.device)[None, None, :]
+        dist.masked_fill_(slots >= k_eff[:, None, None], math.inf)
+        valid = (slots < k_eff[:, None, None]).expand(-1, q.shape[1], -1)
         return dist, idx, valid, k_eff
 
     def _weights(self, dist: torch.Tensor, valid: torch.Tensor) -> torch.Tensor | None:

@@ -11,6 +11,7 @@ Actor-Critic; names that TorchRL users see elsewhere (config nodes) say ``standa
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass, field, replace
 
 from ._validation import (
@@ -31,11 +32,14 @@ __all__ = [
     "LearnerParams",
     "PlannerParams",
     "get_preset",
+    "reference_preset",
 ]
 
 RULES = ("sac", "mlac")
 MLAC_VARIANTS = ("costa", "grondman")
 ACTOR_INSERTS = ("executed", "paper")
+SEARCHES = ("exact", "reference_tree")
+ACTION_TIMINGS = ("after_planning", "before_planning")
 
 
 @dataclass(frozen=True)
@@ -90,6 +94,14 @@ class LearnerParams:
     """Actor write: "executed" (reference: store the explored action, then +Δ) or "paper"."""
     reference_episode_end: bool = False
     """Restore the reference's last transition of an episode (s' = s, no planning after it)."""
+    search: str = "exact"
+    """Actor and critic neighbour search: "exact" (default) or "reference_tree" (the reference's
+    stale kd-tree, see :class:`~dynamlac_torch.llr.LLR`). The process model is always exact."""
+    tree_rebuild_every: int = 5
+    """Stored samples between the stale tree's snapshots (``search="reference_tree"`` only)."""
+    action_timing: str = "after_planning"
+    """When a_{t+1} is chosen: "after_planning" (default, SPEC.md §8) or "before_planning" (the
+    reference's Dyna-MLAC: π(s_{t+1}) + ε right after the real update, before planning)."""
 
     def __post_init__(self) -> None:
         for name in ("actor_memory", "critic_memory", "model_memory"):
@@ -119,6 +131,9 @@ class LearnerParams:
         check_choice("mlac_variant", self.mlac_variant, MLAC_VARIANTS)
         check_unit_interval("grondman_saturation", self.grondman_saturation)
         check_choice("actor_insert", self.actor_insert, ACTOR_INSERTS)
+        check_choice("search", self.search, SEARCHES)
+        check_int("tree_rebuild_every", self.tree_rebuild_every, 1)
+        check_choice("action_timing", self.action_timing, ACTION_TIMINGS)
 
 
 @dataclass(frozen=True)
@@ -203,3 +218,39 @@ def get_preset(name: str) -> AlgorithmPreset:
             f"algorithm must be one of {sorted(PRESETS) + sorted(_ALIASES)}, got {name!r}"
         )
     return PRESETS[key]
+
+
+def _single(x: float) -> float:
+    """``x`` rounded to single precision, as the reference stored γ, λ and σ (0.97 → 0.9700000286)."""
+    return struct.unpack("f", struct.pack("f", x))[0]
+
+
+def reference_preset(preset: AlgorithmPreset) -> AlgorithmPreset:
+    """``preset`` with every artefact of the authors' code that the package can replay switched
+    on at once (``reference_mode``; SPEC.md §15, docs/implementation.rst):
+
+    * the reference's episode end (``reference_episode_end=True``, SPEC.md §10);
+    * in-place neighbour smoothing (``smoothing="sequential"``);
+    * the drivers' process-model k: 9 for MLAC and Dyna-SAC, 10 for Dyna-MLAC;
+    * γ, λ and σ rounded to single precision;
+    * Dyna-SAC: the stale kd-tree for actor and critic, rebuilt after every 5th stored sample
+      (its drivers; Dyna-MLAC rebuilt on every insert, which is exact search);
+    * Dyna-MLAC: a_{t+1} chosen before planning (``action_timing="before_planning"``).
+
+    Not replayed: the model's mean-distance bug and the unguarded variance denominator (the
+    trust test passes in 99.8 % of updates either way), and the reference's unseeded stream.
+    """
+    lp = preset.learner
+    changes = dict(
+        reference_episode_end=True,
+        smoothing="sequential",
+        model_k=10 if preset.name == "dyna_mlac" else 9,
+        gamma=_single(lp.gamma),
+        lambda_=_single(lp.lambda_),
+        sigma=_single(lp.sigma),
+    )
+    if preset.name == "dyna_sac":
+        changes.update(search="reference_tree", tree_rebuild_every=5)
+    if preset.name == "dyna_mlac":
+        changes.update(action_timing="before_planning")
+    return replace(preset, learner=replace(lp, **changes))

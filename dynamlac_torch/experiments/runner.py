@@ -29,7 +29,7 @@ import torch
 from torchrl.trainers import Trainer, TrainerHookBase
 
 from .._validation import check_choice, check_int
-from ..params import get_preset
+from ..params import get_preset, reference_preset
 from ..trainers import SETTINGS, LLRActorCriticTrainer, make_trainer
 from .stats import cell_stats, first_above, k_in_a_row
 
@@ -47,6 +47,10 @@ class RunConfig:
         seeds: one seed per learner (B = len(seeds)).
         planning_steps: P for the Dyna algorithms (None: the preset's 64); None for SAC/MLAC.
         overrides: learner-parameter overrides, e.g. ``{"critic_memory": 250, "critic_k": 5}``.
+        planner_overrides: planner-parameter overrides (Dyna only), e.g.
+            ``{"sim_actor_lr": 0.015, "sim_critic_lr": 0.1}``.
+        reference_mode: every replayable artefact of the authors' code at once
+            (:func:`~dynamlac_torch.params.reference_preset`); ``overrides`` apply after it.
         rise_k: window of the k_in_a_row rule.
         stop_when_converged: stop once every learner met both rules (SPEC.md §13.5); rise
             times are unaffected, later curve values are absent.
@@ -60,6 +64,8 @@ class RunConfig:
     overrides: dict[str, Any] = field(default_factory=dict)
     rise_k: int = 3
     stop_when_converged: bool = False
+    planner_overrides: dict[str, Any] = field(default_factory=dict)
+    reference_mode: bool = False
 
     def __post_init__(self) -> None:
         preset = get_preset(self.algorithm)
@@ -79,6 +85,10 @@ class RunConfig:
                 )
             check_int("planning_steps", self.planning_steps, 1)
         check_int("rise_k", self.rise_k, 1)
+        if self.planner_overrides and preset.planner is None:
+            raise ValueError(f"planner_overrides apply to the Dyna algorithms, not {preset.name}")
+        if not isinstance(self.reference_mode, bool):
+            raise TypeError(f"reference_mode must be a bool, got {self.reference_mode!r}")
         self.preset()  # validates the overrides (LearnerParams checks every field)
 
     @property
@@ -87,11 +97,20 @@ class RunConfig:
 
     def preset(self):
         preset = get_preset(self.algorithm)
+        if self.reference_mode:
+            preset = reference_preset(preset)
         if self.overrides:
             unknown = set(self.overrides) - set(preset.learner.__dataclass_fields__)
             if unknown:
                 raise ValueError(f"overrides: unknown learner parameter(s) {sorted(unknown)}")
             preset = replace(preset, learner=replace(preset.learner, **self.overrides))
+        if self.planner_overrides:
+            unknown = set(self.planner_overrides) - set(preset.planner.__dataclass_fields__)
+            if unknown:
+                raise ValueError(
+                    f"planner_overrides: unknown planner parameter(s) {sorted(unknown)}"
+                )
+            preset = replace(preset, planner=replace(preset.planner, **self.planner_overrides))
         if self.planning_steps is not None:
             preset = preset.with_planning_steps(self.planning_steps)
         return preset
@@ -99,6 +118,11 @@ class RunConfig:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["seeds"] = list(self.seeds)
+        # Fields at their defaults that older versions did not have are left out, so the
+        # config.json of every earlier run still matches (and resumes).
+        for name in ("planner_overrides", "reference_mode"):
+            if not d[name]:
+                del d[name]
         return d
 
     @classmethod
