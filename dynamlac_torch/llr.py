@@ -561,8 +561,11 @@ class LLR(nn.Module):
             q.unsqueeze(-2), xk, compute_mode="donot_use_mm_for_euclid_dist"
         ).squeeze(-2)
         if ready:
-            return dist, idx, self._const("valid", q.shape[1], q.device), self._const(
-                "k_eff", 0, q.device
+            return (
+                dist,
+                idx,
+                self._const("valid", q.shape[1], q.device),
+                self._const("k_eff", 0, q.device),
             )
         answers = (self.count > self.min_samples) & (self.tree_count > 0)
         k_eff = torch.where(answers, self.tree_count.clamp(max=k), torch.zeros_like(self.count))

@@ -221,7 +221,8 @@ def get_preset(name: str) -> AlgorithmPreset:
 
 
 def _single(x: float) -> float:
-    """``x`` rounded to single precision, as the reference stored γ, λ and σ (0.97 → 0.9700000286)."""
+    """``x`` rounded to single precision, as the reference stored γ, λ and σ
+    (0.97 → 0.9700000286)."""
     return struct.unpack("f", struct.pack("f", x))[0]
 
 

@@ -81,9 +81,12 @@ def test_paper_grids():
 # One run: result files, resume, refusal of a different configuration.
 # ---------------------------------------------------------------------------------------------
 CFG = RunConfig("dyna_mlac", "hard", 3, (0, 1), planning_steps=2)
+# Reference mode keeps an action chosen before planning across the checkpoint.
+CFG_REF = RunConfig("dyna_mlac", "hard", 3, (0, 1), planning_steps=2, reference_mode=True)
 
 
-def test_run_writes_files_and_resumes_bitwise(tmp_path):
+@pytest.mark.parametrize("CFG", [CFG, CFG_REF], ids=["default", "reference_mode"])
+def test_run_writes_files_and_resumes_bitwise(tmp_path, CFG):
     full = run(CFG, str(tmp_path / "full"))
     assert full["episodes_done"] == 3
     for name in ("config.json", "checkpoint.pt", "curves.csv", "summary.json"):
