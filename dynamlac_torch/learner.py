@@ -5,9 +5,15 @@ One class serves the four algorithms: ``rule`` picks the actor rule (``"sac"`` o
 transition is written to. Planning is not in here: :class:`~dynamlac_torch.planning.DynaPlanner`
 drives the same rules on simulated steps.
 
-TorchRL faces: :meth:`policy_module` (a ``TensorDictModule`` that the Collector runs,
-``observation`` → ``action``, ``action_mean``, ``exploration_noise``) and
-:meth:`greedy_module` (noise-free π(s) for evaluation).
+TorchRL faces: :meth:`policy_module` — the greedy actor followed by
+:class:`~dynamlac_torch.exploration.LLRGaussianExploration` (``observation`` → ``action``,
+``action_mean``, ``exploration_noise``), exploring under ``ExplorationType.RANDOM`` and greedy
+under ``DETERMINISTIC`` — and :meth:`greedy_module` (always noise-free π(s)).
+
+Batch shapes: acting accepts observations [*batch, n] with B elements in ``*batch``; element b
+of the row-major order (``obs.reshape(B, n)[b]``) is learner b, so
+``SerialEnv(2, PendulumSwingUpEnv(num_envs=2))`` (batch [2, 2]) maps [i, j] to learner 2·i + j.
+The update takes the flat [B, ...] transition.
 """
 
 from __future__ import annotations
@@ -15,12 +21,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import torch
-from tensordict.nn import TensorDictModule
+from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.data import Bounded, Composite, Unbounded
 
 from ._validation import check_choice, check_int, check_positive, check_tensor
 from .approximators import Actor, Critic, ProcessModel
+from .exploration import LLRGaussianExploration
 from .noise import ACT_STREAM, NoiseStream
 from .params import RULES, LearnerParams
 from .rules import (
@@ -86,7 +93,6 @@ class ActorCriticLearner(nn.Module):
         self.use_model = (rule == "mlac") if use_model is None else bool(use_model)
         if rule == "mlac" and not self.use_model:
             raise ValueError("use_model=False is not allowed with rule='mlac' (it needs a model)")
-        self.dtype = dtype
         p = self.params
         B = num_learners
         self.actor = Actor(B, u_max, p, state_dim=state_dim, dtype=dtype, device=device)
@@ -117,6 +123,25 @@ class ActorCriticLearner(nn.Module):
         #: :meth:`update`, before the planner changed the actor; None otherwise.
         self.pending_action: tuple[torch.Tensor, ...] | None = None
 
+    @property
+    def dtype(self) -> torch.dtype:
+        """The float dtype of every memory (follows ``.to(dtype)``)."""
+        return self.state_scale.dtype
+
+    def _apply(self, fn, recurse=True):
+        # .to()/.double()/.cuda(): the buffers move with nn.Module; the plain-tensor state and
+        # the noise streams follow them here.
+        super()._apply(fn, recurse)
+        dev, dt = self.state_scale.device, self.state_scale.dtype
+        self.started_episode = self.started_episode.to(dev)
+        self.skip_planning = self.skip_planning.to(dev)
+        self.act_noise.to(dtype=dt, device=dev)
+        if self.pending_action is not None:
+            self.pending_action = tuple(
+                t.to(dev, dt if t.is_floating_point() else None) for t in self.pending_action
+            )
+        return self
+
     # -- acting ---------------------------------------------------------------------------------
     def normalize(self, s: torch.Tensor) -> torch.Tensor:
         """s_n = s / state_scale (SPEC.md §4)."""
@@ -130,23 +155,49 @@ class ActorCriticLearner(nn.Module):
             name, obs, shape=(self.num_learners, self.state_scale.numel()), dtype=self.dtype
         )
 
+    def _flat(self, name: str, x: torch.Tensor, width: int) -> tuple[torch.Tensor, torch.Size]:
+        """``x`` [*batch, width] with B elements in ``*batch`` → ([B, width], ``*batch``)."""
+        check_tensor(name, x, dtype=self.dtype)
+        lead = x.shape[:-1]
+        if x.dim() < 2 or x.shape[-1] != width or lead.numel() != self.num_learners:
+            raise ValueError(
+                f"{name} must have shape [*batch, {width}] with {self.num_learners} elements in "
+                f"*batch (one per learner, row-major), got {list(x.shape)}"
+            )
+        return x.reshape(self.num_learners, width), lead
+
     @torch.no_grad()
     def greedy(self, obs: torch.Tensor) -> torch.Tensor:
-        """π(s) [B, 1] V: the clamped actor mean, no noise (evaluation)."""
-        self._check_obs("observation", obs)
-        return self.actor(self.normalize(obs))
+        """π(s) [*batch, 1] V: the clamped actor mean, no noise (evaluation).
+
+        Args:
+            obs: [*batch, n] observation in physical units, B elements in ``*batch``.
+        """
+        flat, lead = self._flat("observation", obs, self.state_scale.numel())
+        return self.actor(self.normalize(flat)).reshape(*lead, -1)
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Exploring action for every learner (SPEC.md §6.4).
 
         Args:
-            obs: [B, n] observation in physical units.
+            obs: [*batch, n] observation in physical units (B elements in ``*batch``).
 
         Returns:
-            action [B, 1] = clamp(π(s) + ε, ±u_max), action_mean π(s) [B, 1], ε [B, 1] unclipped.
+            action [*batch, 1] = clamp(π(s) + ε, ±u_max), action_mean π(s), ε unclipped.
         """
-        mean = self.greedy(obs)
+        return self.explore(obs, self.greedy(obs))
+
+    @torch.no_grad()
+    def explore(
+        self, obs: torch.Tensor, mean: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Add this step's noise draw to the greedy ``mean`` = π(``obs``) [*batch, 1].
+
+        Returns (action, action_mean, ε) like :meth:`act`; one draw per learner per call.
+        """
+        obs, lead = self._flat("observation", obs, self.state_scale.numel())
+        mean, _ = self._flat("action", mean, 1)
         if self.pending_action is not None:
             # Chosen before planning (the reference's Dyna-MLAC): the noise was drawn then, and
             # the mean stands where this is the state it was chosen at (not after a reset).
@@ -156,19 +207,21 @@ class ActorCriticLearner(nn.Module):
             mean = torch.where(use[:, None], p_mean, mean)
         else:
             eps = self.params.sigma * self.act_noise.next()[:, None]
-        return (mean + eps).clamp(-self.u_max, self.u_max), mean, eps
+        action = (mean + eps).clamp(-self.u_max, self.u_max)
+        return action.reshape(*lead, 1), mean.reshape(*lead, 1), eps.reshape(*lead, 1)
 
-    def policy_module(self) -> TensorDictModule:
-        """The exploring policy as a TensorDictModule for torchrl's Collector.
+    def policy_module(self) -> TensorDictSequential:
+        """The policy for torchrl: :meth:`greedy_module` then
+        :class:`~dynamlac_torch.exploration.LLRGaussianExploration`.
+
+        Under ``ExplorationType.RANDOM`` (the Collector's default, and outside any exploration
+        context) it explores with the learners' ``act`` streams; under DETERMINISTIC, MODE or
+        MEAN it is the greedy π(s) with ``exploration_noise`` 0 and draws nothing.
 
         It carries an output ``spec`` so that the Collector learns its keys from the spec
         instead of calling it once at construction (which would consume a noise draw).
         """
-        module = TensorDictModule(
-            _Method(self, "act"),
-            in_keys=["observation"],
-            out_keys=["action", "action_mean", "exploration_noise"],
-        )
+        module = TensorDictSequential(self.greedy_module(), LLRGaussianExploration(self))
         B, dev = self.num_learners, self.state_scale.device
         bounded = Bounded(-self.u_max, self.u_max, (B, 1), dtype=self.dtype, device=dev)
         module.spec = Composite(
@@ -219,6 +272,7 @@ class ActorCriticLearner(nn.Module):
         done = done.reshape(B).to(torch.bool)
         p = self.params
         s, s2 = self.normalize(obs), self.normalize(next_obs)
+        s2_real = s2
         self.started_episode = self.episode_step == 0
         self.episode_start_state = torch.where(
             self.started_episode[:, None], s, self.episode_start_state
@@ -266,7 +320,7 @@ class ActorCriticLearner(nn.Module):
             # One draw per real step as always, only earlier; after an episode's last step the
             # next state is a reset one, so there only the noise is kept.
             eps = p.sigma * self.act_noise.next()[:, None]
-            self.pending_action = (self.greedy(next_obs), eps, next_obs.clone(), ~done)
+            self.pending_action = (self.actor(s2_real), eps, next_obs.clone(), ~done)
         return {"td_error": delta, "actor_step": step}
 
     def mlac_actor_step(self, s_n, a, alpha, gamma, gradient, query, mask=None) -> torch.Tensor:

@@ -182,7 +182,6 @@ class LLR(nn.Module):
         self.tree_rebuild_every = check_int("tree_rebuild_every", tree_rebuild_every, 1)
         if dtype not in (torch.float32, torch.float64):
             raise TypeError(f"dtype must be torch.float32 or torch.float64, got {dtype}")
-        self.dtype = dtype
         B, N = batch_size, capacity
         self.register_buffer("inputs", torch.zeros(B, N, in_dim, dtype=dtype, device=device))
         self.register_buffer("outputs", torch.zeros(B, N, out_dim, dtype=dtype, device=device))
@@ -210,6 +209,20 @@ class LLR(nn.Module):
                 else ""
             )
         )
+
+    @property
+    def dtype(self) -> torch.dtype:
+        """Float dtype of the memory and of every query (follows ``.to(dtype)``)."""
+        return self.inputs.dtype
+
+    def _apply(self, fn, recurse=True):
+        # .to(dtype/device) moves the buffers; the cached constants and the kept answer were
+        # made for the old ones.
+        super()._apply(fn, recurse)
+        self._ready = False
+        self._consts = {}
+        self._memo = None
+        return self
 
     @property
     def min_samples(self) -> int:

@@ -72,6 +72,15 @@ class NoiseStream:
         self._block = torch.stack(rows).to(device=self.device, dtype=self.dtype)
         self._block_id = block_id
 
+    def to(self, *, dtype: torch.dtype | None = None, device=None) -> NoiseStream:
+        """Return later draws in ``dtype`` on ``device`` (the counter is kept: same numbers)."""
+        if dtype is not None:
+            self.dtype = dtype
+        if device is not None:
+            self.device = torch.device(device)
+        self._block_id, self._block = -1, None
+        return self
+
     def next(self) -> torch.Tensor:
         """The next draw for every learner: [B] (advances the counter)."""
         block_id, offset = divmod(self.counter, BLOCK)

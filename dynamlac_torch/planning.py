@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 
 import torch
+from torch import nn
 
 from .learner import ActorCriticLearner
 from .noise import PLAN_STREAM, NoiseStream
@@ -29,8 +30,14 @@ __all__ = ["DynaPlanner", "RewardFn"]
 RewardFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 
 
-class DynaPlanner:
+class DynaPlanner(nn.Module):
     """The Dyna planner core for B learners.
+
+    A module whose state is buffers — ``state`` [B, n] (s̄, normalised), ``steps`` [B] (m),
+    ``skipped`` [B] and ``restarts`` [B] counters, and the trust limits ``var_limit`` [n]
+    (derived, not saved) — plus the update count and the ``plan`` noise stream as extra state,
+    so ``state_dict``/``load_state_dict`` and ``.to(dtype/device)`` are nn.Module's own. The
+    learners are referenced, not owned (they are not in this module's state_dict).
 
     Args:
         learner: the learners (must have a process model).
@@ -56,7 +63,8 @@ class DynaPlanner:
         n = learner.state_scale.numel()
         if len(observation_low) != n or len(observation_high) != n:
             raise ValueError(f"observation_low/high must have {n} entries each")
-        self.learner = learner
+        super().__init__()
+        self.__dict__["learner"] = learner  # referenced, not a submodule
         self.params = params
         self.reward_fn = reward_fn
         lp = learner.params
@@ -69,15 +77,19 @@ class DynaPlanner:
         high = torch.tensor(observation_high, dtype=dt, device=dev)
         if not bool((high > low).all()):
             raise ValueError("observation_high must exceed observation_low in every dimension")
-        #: trust limits on the model's residual variance, normalised units [n]
-        self.var_limit = (high - low) / learner.state_scale * params.trust_var_fraction
         B = learner.num_learners
+        #: trust limits on the model's residual variance, normalised units [n]
+        self.register_buffer(
+            "var_limit",
+            (high - low) / learner.state_scale * params.trust_var_fraction,
+            persistent=False,
+        )
         self.noise = NoiseStream(learner.seeds, PLAN_STREAM, dtype=dt, device=dev)
-        self.state = learner.episode_start_state.clone()
-        self.steps = torch.zeros(B, dtype=torch.int64, device=dev)
+        self.register_buffer("state", learner.episode_start_state.clone())
+        self.register_buffer("steps", torch.zeros(B, dtype=torch.int64, device=dev))
+        self.register_buffer("skipped", torch.zeros(B, dtype=torch.int64, device=dev))
+        self.register_buffer("restarts", torch.zeros(B, dtype=torch.int64, device=dev))
         self.updates = 0
-        self.skipped = torch.zeros(B, dtype=torch.int64, device=dev)
-        self.restarts = torch.zeros(B, dtype=torch.int64, device=dev)
 
     def restart(self, mask: torch.Tensor) -> None:
         """s̄ ← the current real episode's start state, m ← 0, for learners in ``mask`` [B]."""
@@ -167,20 +179,21 @@ class DynaPlanner:
         self.restarts += untrusted | capped
         return ok
 
-    def state_dict(self) -> dict:
-        return {
-            "state": self.state.clone(),
-            "steps": self.steps.clone(),
-            "updates": self.updates,
-            "skipped": self.skipped.clone(),
-            "restarts": self.restarts.clone(),
-            "noise": self.noise.state_dict(),
-        }
+    def _apply(self, fn, recurse=True):
+        super()._apply(fn, recurse)
+        self.noise.to(dtype=self.state.dtype, device=self.state.device)
+        return self
 
-    def load_state_dict(self, state: dict) -> None:
-        self.state = state["state"].clone()
-        self.steps = state["steps"].clone()
+    def get_extra_state(self) -> dict:
+        return {"updates": self.updates, "noise": self.noise.state_dict()}
+
+    def set_extra_state(self, state: dict) -> None:
         self.updates = int(state["updates"])
-        self.skipped = state["skipped"].clone()
-        self.restarts = state["restarts"].clone()
         self.noise.load_state_dict(state["noise"])
+
+    def load_state_dict(self, state_dict, strict: bool = True, assign: bool = False):
+        if "noise" in state_dict:  # the flat dict of versions before the planner was a module
+            state_dict = {k: state_dict[k] for k in ("state", "steps", "skipped", "restarts")} | {
+                "_extra_state": {"updates": state_dict["updates"], "noise": state_dict["noise"]}
+            }
+        return super().load_state_dict(state_dict, strict=strict, assign=assign)

@@ -306,8 +306,9 @@ def run(config: RunConfig, out_dir: str, *, progress: bool = False, on_episode=N
         }
     elif state is not None and state.get("planner") is not None:
         p = state["planner"]["planner"]
+        updates = p["updates"] if "updates" in p else p["_extra_state"]["updates"]
         summary["planning"] = {
-            "updates": p["updates"],
+            "updates": updates,
             "skipped": p["skipped"].tolist(),
             "restarts": p["restarts"].tolist(),
         }

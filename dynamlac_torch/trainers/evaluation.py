@@ -8,6 +8,7 @@ from typing import Any
 import torch
 from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.trainers import Trainer, TrainerHookBase
 
 from ..learner import ActorCriticLearner
@@ -33,9 +34,12 @@ def converged_rule(threshold: float, k: int = 3) -> Callable[[torch.Tensor], boo
 def greedy_returns(learner: ActorCriticLearner, env: EnvBase, max_steps: int) -> torch.Tensor:
     """One noise-free episode per learner on ``env`` (batch B): undiscounted returns [B].
 
-    a = π(s) (the clamped actor mean); nothing in the learner changes (no writes, no noise draws).
+    a = π(s) (the clamped actor mean); nothing in the learner changes (no writes, no noise draws):
+    the learner's torchrl policy under ``ExplorationType.DETERMINISTIC``, as any torchrl
+    evaluation loop runs it.
     """
-    td = env.rollout(max_steps, policy=learner.greedy_module(), break_when_any_done=False)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        td = env.rollout(max_steps, policy=learner.policy_module(), break_when_any_done=False)
     return td["next", "reward"].sum(dim=(1, 2))
 
 
