@@ -53,10 +53,8 @@ def per_call_us(fn, device: torch.device, reps: int = 20) -> float:
 
 
 def moved(mem, device, dtype):
-    out = copy.deepcopy(mem).to(device=device, dtype=dtype)
-    out.dtype = dtype
-    out._consts = {}
-    return out
+    # .to() moves and casts the buffers and drops the memory's caches (LLR._apply).
+    return copy.deepcopy(mem).to(device=device, dtype=dtype)
 
 
 def llr_correctness(device: torch.device, B: int) -> list[list]:

@@ -36,6 +36,20 @@ def _int_at_least(low: int):
     return parse
 
 
+def _logger_argument(parser: argparse.ArgumentParser) -> None:
+    from .experiments.loggers import LOGGERS
+
+    parser.add_argument(
+        "--logger",
+        nargs="?",
+        const="csv",
+        default=None,
+        choices=LOGGERS,
+        help="log each run with a torchrl logger under OUT/logs/ (csv when given without a "
+        "value; tensorboard, wandb and mlflow need their extras)",
+    )
+
+
 _positive_int = _int_at_least(1)
 _nonnegative_int = _int_at_least(0)
 
@@ -55,6 +69,8 @@ def _train(args: argparse.Namespace) -> int:
         tuple(range(args.seed0, args.seed0 + args.seeds)),
         args.updates if dyna else None,
         stop_when_converged=args.stop_when_converged,
+        reference_mode=args.reference_mode,
+        dtype=args.dtype,
     )
     bar = None
     if not args.quiet:
@@ -68,7 +84,9 @@ def _train(args: argparse.Namespace) -> int:
             bar.update(e - last[0])
         last[0] = e
 
-    summary = run(config, args.out, on_episode=on_episode)
+    summary = run(
+        config, args.out, on_episode=on_episode, logger=args.logger, logger_name=config.algorithm
+    )
     if bar is not None:
         bar.close()
     st = summary["stats"]
@@ -100,6 +118,7 @@ def _sweep(args: argparse.Namespace) -> int:
         seed0=args.seed0,
         jobs=args.jobs,
         progress=not args.quiet,
+        logger=args.logger,
     )
     print(
         f"{res['cells']}/{res['expected']} cells finished in {res['wall_time_s']:.0f} s; "
@@ -193,6 +212,18 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="stop once every learner met both rise-time rules",
     )
+    tr.add_argument(
+        "--reference-mode",
+        action="store_true",
+        help="replay every artefact of the authors' code at once (docs/implementation.rst)",
+    )
+    tr.add_argument(
+        "--dtype",
+        default="float64",
+        choices=("float64", "float32"),
+        help="float dtype of the env and of every memory (default float64)",
+    )
+    _logger_argument(tr)
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
     tr.set_defaults(func=_train)
 
@@ -216,6 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--seed0", type=_nonnegative_int, default=0, help="first seed")
     sw.add_argument("--jobs", type=_positive_int, default=2, help="worker processes")
     sw.add_argument("--out", required=True, help="output directory")
+    _logger_argument(sw)
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(func=_sweep)
 

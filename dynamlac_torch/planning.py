@@ -56,6 +56,7 @@ class DynaPlanner(nn.Module):
         observation_low: Sequence[float],
         observation_high: Sequence[float],
     ) -> None:
+        super().__init__()
         if learner.model is None:
             raise ValueError("Dyna planning needs a learner with a process model (use_model=True)")
         if not isinstance(params, PlannerParams):
@@ -63,7 +64,6 @@ class DynaPlanner(nn.Module):
         n = learner.state_scale.numel()
         if len(observation_low) != n or len(observation_high) != n:
             raise ValueError(f"observation_low/high must have {n} entries each")
-        super().__init__()
         self.__dict__["learner"] = learner  # referenced, not a submodule
         self.params = params
         self.reward_fn = reward_fn

@@ -31,6 +31,7 @@ from torchrl.trainers import Trainer, TrainerHookBase
 from .._validation import check_choice, check_int
 from ..params import get_preset, reference_preset
 from ..trainers import SETTINGS, LLRActorCriticTrainer, make_trainer
+from .loggers import LOGGERS, EpisodeLogger, make_logger
 from .stats import cell_stats, first_above, k_in_a_row
 
 __all__ = ["RunConfig", "atomic_write_text", "load_summary", "run", "summarize_curves"]
@@ -51,6 +52,7 @@ class RunConfig:
             ``{"sim_actor_lr": 0.015, "sim_critic_lr": 0.1}``.
         reference_mode: every replayable artefact of the authors' code at once
             (:func:`~dynamlac_torch.params.reference_preset`); ``overrides`` apply after it.
+        dtype: ``float64`` (default) or ``float32``: the env's and every memory's dtype.
         rise_k: window of the k_in_a_row rule.
         stop_when_converged: stop once every learner met both rules (SPEC.md §13.5); rise
             times are unaffected, later curve values are absent.
@@ -66,6 +68,7 @@ class RunConfig:
     stop_when_converged: bool = False
     planner_overrides: dict[str, Any] = field(default_factory=dict)
     reference_mode: bool = False
+    dtype: str = "float64"
 
     def __post_init__(self) -> None:
         preset = get_preset(self.algorithm)
@@ -87,6 +90,7 @@ class RunConfig:
         check_int("rise_k", self.rise_k, 1)
         if self.planner_overrides and preset.planner is None:
             raise ValueError(f"planner_overrides apply to the Dyna algorithms, not {preset.name}")
+        check_choice("dtype", self.dtype, ("float64", "float32"))
         if not isinstance(self.reference_mode, bool):
             raise TypeError(f"reference_mode must be a bool, got {self.reference_mode!r}")
         self.preset()  # validates the overrides (LearnerParams checks every field)
@@ -120,8 +124,12 @@ class RunConfig:
         d["seeds"] = list(self.seeds)
         # Fields at their defaults that older versions did not have are left out, so the
         # config.json of every earlier run still matches (and resumes).
-        for name in ("planner_overrides", "reference_mode"):
-            if not d[name]:
+        for name, default in (
+            ("planner_overrides", {}),
+            ("reference_mode", False),
+            ("dtype", "float64"),
+        ):
+            if d[name] == default:
                 del d[name]
         return d
 
@@ -229,8 +237,28 @@ def _check_config(out_dir: str, config: RunConfig) -> None:
     atomic_write_text(path, json.dumps(config.to_dict(), indent=2) + "\n")
 
 
-def run(config: RunConfig, out_dir: str, *, progress: bool = False, on_episode=None) -> dict:
-    """Train (or resume, or return) the run of ``config`` in ``out_dir``; returns its summary."""
+def run(
+    config: RunConfig,
+    out_dir: str,
+    *,
+    progress: bool = False,
+    on_episode=None,
+    logger: str | None = None,
+    logger_name: str = "run",
+    logger_group: str | None = None,
+    log_dir: str | None = None,
+) -> dict:
+    """Train (or resume, or return) the run of ``config`` in ``out_dir``; returns its summary.
+
+    Args:
+        logger: a torchrl logger kind (``csv``, ``tensorboard``, ``wandb``, ``mlflow``) writing
+            under ``<out_dir>/logs/`` (see :mod:`~dynamlac_torch.experiments.loggers`), or None.
+        logger_name: the logger run's (experiment's) name.
+        logger_group: the wandb group (a sweep's name).
+        log_dir: where ``logs/`` goes (default ``out_dir``; a sweep's cells share the sweep's).
+    """
+    if logger is not None:
+        check_choice("logger", logger, LOGGERS)
     os.makedirs(out_dir, exist_ok=True)
     _check_config(out_dir, config)
     done = load_summary(out_dir)
@@ -251,6 +279,17 @@ def run(config: RunConfig, out_dir: str, *, progress: bool = False, on_episode=N
     remaining = config.episodes - episodes_done
     B = len(config.seeds)
     trainer: LLRActorCriticTrainer | None = None
+    log = None
+    if logger is not None and remaining > 0:
+        # A resumed run continues its logger run (the logger's state is in the checkpoint).
+        log_state = None if state is None else state.get("logger")
+        log = EpisodeLogger(
+            make_logger(
+                logger, log_dir or out_dir, logger_name, group=logger_group, state=log_state
+            )
+        )
+        if log_state is None:
+            log.hparams(config.to_dict())
     if remaining > 0:
         trainer = make_trainer(
             config.preset(),
@@ -260,6 +299,7 @@ def run(config: RunConfig, out_dir: str, *, progress: bool = False, on_episode=N
             episodes=remaining,
             progress_bar=progress,
             stop_when_converged=config.stop_when_converged,
+            dtype=getattr(torch, config.dtype),
         )
         if state is not None:
             trainer.learner.load_state_dict(state["learner"])
@@ -270,6 +310,9 @@ def run(config: RunConfig, out_dir: str, *, progress: bool = False, on_episode=N
 
         def save() -> None:
             hook = trainer.planner_hook
+            if log is not None:
+                e = trainer.evaluator.episodes
+                log.episode(e, trainer.evaluator.curves[:, -1], hook and hook.planner)
             _atomic_torch_save(
                 {
                     "episodes_done": trainer.evaluator.episodes,
@@ -278,6 +321,7 @@ def run(config: RunConfig, out_dir: str, *, progress: bool = False, on_episode=N
                     "curves": trainer.evaluator.curves,
                     "wall_time": wall_before + time.time() - t0,
                     "config": config.to_dict(),
+                    "logger": None if log is None else log.state_dict(),
                 },
                 ckpt_path,
             )
@@ -316,6 +360,9 @@ def run(config: RunConfig, out_dir: str, *, progress: bool = False, on_episode=N
     summary["curves_sha256"] = hashlib.sha256(text.encode()).hexdigest()
     atomic_write_text(os.path.join(out_dir, "curves.csv"), text)
     atomic_write_text(os.path.join(out_dir, "summary.json"), json.dumps(summary, indent=2) + "\n")
+    if log is not None:
+        log.summary(summary)
+        log.logger.close()
     return summary
 
 

@@ -40,11 +40,22 @@ def cell_config(cell: Cell, seeds: list[int]) -> RunConfig:
     )
 
 
-def _run_cell(config: dict, out_dir: str) -> tuple[str, float]:
+def _run_cell(
+    config: dict, out_dir: str, logger: str | None = None, group: str | None = None
+) -> tuple[str, float]:
     import torch
 
     torch.set_num_threads(1)
-    summary = run(RunConfig.from_dict(config), out_dir)
+    # One logger run per cell, under the sweep's logs/ folder, named after the cell.
+    sweep_dir = os.path.dirname(os.path.dirname(out_dir))
+    summary = run(
+        RunConfig.from_dict(config),
+        out_dir,
+        logger=logger,
+        logger_name=os.path.basename(out_dir),
+        logger_group=group,
+        log_dir=sweep_dir,
+    )
     return out_dir, summary["wall_time_s"]
 
 
@@ -71,6 +82,7 @@ def run_sweep(
     jobs: int = 2,
     progress: bool = True,
     cells: list[Cell] | None = None,
+    logger: str | None = None,
 ) -> dict:
     """Run (or finish) every cell of ``figure`` and write the table, report and figures.
 
@@ -81,6 +93,8 @@ def run_sweep(
         seeds: learners per cell; learner i of every cell gets seed seed0 + i.
         jobs: worker processes (each cell runs in a fresh process).
         cells: a custom grid instead of the preset's (same figure layout).
+        logger: a torchrl logger kind: one logger run per cell under ``<out>/logs/`` (the
+            wandb group is the sweep's folder name).
     """
     check_int("seeds", seeds, 1)
     check_int("seed0", seed0, 0)
@@ -102,6 +116,7 @@ def run_sweep(
         d = os.path.join(out, "cells", cell.name)
         if load_summary(d) is None:
             todo.append((cell_config(cell, seed_list).to_dict(), d))
+    group = os.path.basename(os.path.abspath(out))
     t0 = time.time()
     bar = None
     if progress and todo:
@@ -111,7 +126,7 @@ def run_sweep(
     if todo:
         if jobs == 1:
             for cfg, d in todo:
-                _run_cell(cfg, d)
+                _run_cell(cfg, d, logger, group)
                 if bar is not None:
                     bar.update(1)
         else:
@@ -120,7 +135,7 @@ def run_sweep(
             with ProcessPoolExecutor(
                 max_workers=jobs, mp_context=ctx, max_tasks_per_child=1
             ) as pool:
-                futures = [pool.submit(_run_cell, cfg, d) for cfg, d in todo]
+                futures = [pool.submit(_run_cell, cfg, d, logger, group) for cfg, d in todo]
                 for fut in as_completed(futures):
                     fut.result()
                     if bar is not None:
