@@ -25,6 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+import torch
 import torchrl.trainers.algorithms.configs  # noqa: F401  (registers torchrl's groups)
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
@@ -67,6 +68,7 @@ class PendulumSwingUpEnvConfig(EnvConfig):
     substeps: int = 10
     max_steps: int = 100
     seed: Any = None
+    dtype: str = "float64"
     _target_: str = "dynamlac_torch.envs.PendulumSwingUpEnv"
 
     def __post_init__(self) -> None:
@@ -139,6 +141,7 @@ class LLRActorCriticTrainerConfig(TrainerConfig):
     mlac_variant: str = "costa"
     dyna: Any = None
     updates_per_step: Any = None
+    dtype: Any = None
     logger: Any = None
     progress_bar: bool = False
     log_interval: int = 100
@@ -165,15 +168,21 @@ def make_llr_trainer(
     mlac_variant: str = "costa",
     dyna: PlannerParams | None = None,
     updates_per_step: int | None = None,
+    dtype: str | None = None,
     logger=None,
     progress_bar: bool = False,
     log_interval: int = 100,
 ) -> LLRActorCriticTrainer:
     """Factory behind the trainer nodes: B = ``env.batch_size[0]`` learners with seeds
     ``seed0 .. seed0 + B − 1``, a planner when ``dyna`` is given (``updates_per_step``
-    overrides its P)."""
+    overrides its P). The learners' memories take the env's dtype (``env.dtype=float32``);
+    ``dtype``, when given, must name the same one."""
     if not isinstance(env, PendulumSwingUpEnv):
         raise TypeError(f"env must be a PendulumSwingUpEnv, got {type(env).__name__}")
+    if dtype is not None and getattr(torch, str(dtype), None) != env.dtype:
+        raise ValueError(
+            f"trainer.dtype={dtype!r} must equal the env's dtype ({env.dtype}); set env.dtype"
+        )
     actor = actor or LLRSpec(2000, 10)
     critic = critic or LLRSpec(2000, 20)
     model = model or LLRSpec(100, 10)

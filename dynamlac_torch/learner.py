@@ -232,6 +232,22 @@ class ActorCriticLearner(nn.Module):
         )
         return module
 
+    def collector(self, env, *, total_frames: int = -1, **kwargs):
+        """A torchrl :class:`~torchrl.collectors.Collector` running :meth:`policy_module` on
+        ``env`` (batch of B elements): each collected batch is one control step of all B learners.
+
+        ``auto_register_policy_transforms`` defaults to False here: torchrl 0.15 warns
+        (``FutureWarning``, "missing transforms required by the policy (InitTracker)") for any
+        ``nn.Module`` policy on an env without an ``InitTracker``, because from 0.16 it appends
+        one for recurrent policies. These learners keep no recurrent state, so no transform is
+        needed and the flag only silences the warning. Other ``kwargs`` go to the Collector.
+        """
+        from torchrl.collectors import Collector
+
+        kwargs.setdefault("auto_register_policy_transforms", False)
+        kwargs.setdefault("frames_per_batch", env.batch_size.numel())
+        return Collector(env, self.policy_module(), total_frames=total_frames, **kwargs)
+
     def greedy_module(self) -> TensorDictModule:
         """The greedy policy π(s) as a TensorDictModule (``observation`` → ``action``)."""
         return TensorDictModule(

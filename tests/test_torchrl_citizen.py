@@ -158,3 +158,70 @@ def test_trained_learner_and_planner_to_float32_and_back_keep_training(rule):
     sd = planner.state_dict()
     assert {"state", "steps", "skipped", "restarts", "_extra_state"} <= set(sd)
     assert "var_limit" not in sd and not any(k.startswith("learner") for k in sd)
+
+
+# 4. float32 end to end -------------------------------------------------------------------------
+def test_torchrl_float32_mlp_policy_runs_on_the_float32_env_without_double_to_float():
+    from torchrl.envs.utils import check_env_specs
+    from torchrl.modules import MLP, Actor
+
+    env = PendulumSwingUpEnv.hard(num_envs=4, dtype="float32")
+    check_env_specs(env)
+    policy = Actor(MLP(in_features=2, out_features=1, num_cells=[16]), in_keys=["observation"])
+    td = env.rollout(10, policy=policy)
+    assert td["next", "observation"].dtype == F32 and td["action"].dtype == F32
+
+
+def test_cli_and_config_dtype_float32(tmp_path, capsys):
+    import json
+
+    from dynamlac_torch.cli import main
+    from dynamlac_torch.trainers import make_trainer
+
+    args = ["train", "--algo", "mlac", "--seeds", "2", "--episodes", "1", "--dtype", "float32"]
+    assert main([*args, "--out", str(tmp_path), "--quiet"]) == 0
+    capsys.readouterr()
+    assert json.loads((tmp_path / "config.json").read_text())["dtype"] == "float32"
+    ckpt = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
+    assert ckpt["learner"]["critic.llr.outputs"].dtype == F32
+    trainer = make_trainer("dyna_sac", 2, planning_steps=2, episodes=1, dtype=F32)
+    trainer.train()
+    assert trainer.learner.dtype == F32 and trainer.learning_curves.shape == (2, 1)
+
+
+def test_hydra_env_dtype_float32():
+    pytest.importorskip("hydra")
+    from hydra import compose, initialize_config_dir
+    from hydra.utils import instantiate
+
+    import dynamlac_torch.configs  # noqa: F401
+
+    conf = str(__import__("pathlib").Path(__file__).parents[1] / "dynamlac_torch" / "conf")
+    with initialize_config_dir(version_base="1.3", config_dir=conf):
+        cfg = compose(
+            "train",
+            overrides=["trainers=mlac", "trainer.env.num_envs=2", "trainer.env.dtype=float32"],
+        )
+    trainer = instantiate(cfg.trainer)
+    assert trainer.learner.dtype == F32 and trainer.learner.critic.llr.inputs.dtype == F32
+    cfg.trainer.dtype = "float64"
+    with pytest.raises(Exception, match="must equal the env's dtype"):
+        instantiate(cfg.trainer)
+
+
+# 6. The Collector's policy-transform warning -----------------------------------------------------
+def test_collector_default_path_is_quiet():
+    import warnings
+
+    from torchrl.collectors import Collector
+
+    learner, env = trained(B=2, steps=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        col = learner.collector(env, total_frames=4)
+        batches = list(col)
+        col.shutdown()
+    assert len(batches) == 2 and batches[0]["exploration_noise"].shape == (2, 1, 1)  # [B, T, 1]
+    # what the flag silences: torchrl 0.15 asks for an InitTracker for any nn.Module policy
+    with pytest.warns(FutureWarning, match="InitTracker"):
+        Collector(env, learner.policy_module(), frames_per_batch=2, total_frames=2).shutdown()

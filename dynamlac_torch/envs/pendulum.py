@@ -156,7 +156,8 @@ class PendulumSwingUpEnv(EnvBase):
         max_steps: control steps per episode (≥ 1).
         reward_weights: (w_θ, w_θ̇, w_u) ≥ 0.
         start_state: internal start (θ, θ̇); default hanging at rest (π, 0).
-        dtype: float dtype of observations, actions and rewards.
+        dtype: float dtype of observations, actions and rewards: ``torch.float64`` (default) or
+            ``torch.float32`` (or their names, as a Hydra config gives them).
         device: torch device.
         seed: recorded only (the env draws no random numbers).
         **constants: plant constants ``J, m, g, l, b, K, R`` (see :class:`PendulumConstants`).
@@ -194,6 +195,8 @@ class PendulumSwingUpEnv(EnvBase):
         if len(start_state) != 2:
             raise ValueError(f"start_state must have 2 entries (θ, θ̇), got {len(start_state)}")
         start_state = tuple(check_finite_number("start_state", v) for v in start_state)
+        if isinstance(dtype, str) and dtype in ("float32", "float64"):
+            dtype = getattr(torch, dtype)
         if dtype not in (torch.float32, torch.float64):
             raise TypeError(f"dtype must be torch.float32 or torch.float64, got {dtype}")
         unknown = set(constants) - set(PendulumConstants.__dataclass_fields__)

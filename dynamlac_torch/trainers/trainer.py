@@ -15,7 +15,6 @@ from collections.abc import Sequence
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torch import nn
-from torchrl.collectors import Collector
 from torchrl.envs import EnvBase
 from torchrl.trainers import OptimizationStepper, Trainer
 
@@ -153,13 +152,7 @@ class LLRActorCriticTrainer(Trainer):
         # 1000 steps at B = 32). The metrics are logged as Python floats instead.
         own_metrics = "auto_log_optim_steps" not in trainer_kwargs
         trainer_kwargs.setdefault("auto_log_optim_steps", False)
-        collector = Collector(
-            env,
-            learner.policy_module(),
-            frames_per_batch=B,
-            total_frames=total,
-            auto_register_policy_transforms=False,
-        )
+        collector = learner.collector(env, frames_per_batch=B, total_frames=total)
         super().__init__(
             collector=collector,
             total_frames=total,
