@@ -33,9 +33,9 @@ def explores() -> bool:
 class LLRGaussianExploration(TensorDictModuleBase):
     """Adds the learners' exploration noise to ``action`` (the greedy π(s) written before it).
 
-    Reads ``observation`` [*batch, n] and ``action`` [*batch, 1]; writes ``action``,
+    Reads ``observation`` ``[*batch, n]`` and ``action`` ``[*batch, 1]``; writes ``action``,
     ``action_mean`` (π(s)) and ``exploration_noise`` (ε, unclipped; 0 when not exploring), all
-    [*batch, 1]. ``*batch`` has B elements; element b (row-major order) is learner b.
+    ``[*batch, 1]``. ``batch`` has B elements; element b (row-major order) is learner b.
     """
 
     def __init__(self, learner: ActorCriticLearner) -> None:

@@ -10,7 +10,7 @@ TorchRL faces: :meth:`policy_module` — the greedy actor followed by
 ``action_mean``, ``exploration_noise``), exploring under ``ExplorationType.RANDOM`` and greedy
 under ``DETERMINISTIC`` — and :meth:`greedy_module` (always noise-free π(s)).
 
-Batch shapes: acting accepts observations [*batch, n] with B elements in ``*batch``; element b
+Batch shapes: acting accepts observations ``[*batch, n]`` with B elements in ``batch``; element b
 of the row-major order (``obs.reshape(B, n)[b]``) is learner b, so
 ``SerialEnv(2, PendulumSwingUpEnv(num_envs=2))`` (batch [2, 2]) maps [i, j] to learner 2·i + j.
 The update takes the flat [B, ...] transition.
@@ -156,7 +156,7 @@ class ActorCriticLearner(nn.Module):
         )
 
     def _flat(self, name: str, x: torch.Tensor, width: int) -> tuple[torch.Tensor, torch.Size]:
-        """``x`` [*batch, width] with B elements in ``*batch`` → ([B, width], ``*batch``)."""
+        """``x`` ``[*batch, width]`` with B elements in ``batch`` → ([B, width], ``batch``)."""
         check_tensor(name, x, dtype=self.dtype)
         lead = x.shape[:-1]
         if x.dim() < 2 or x.shape[-1] != width or lead.numel() != self.num_learners:
@@ -168,10 +168,10 @@ class ActorCriticLearner(nn.Module):
 
     @torch.no_grad()
     def greedy(self, obs: torch.Tensor) -> torch.Tensor:
-        """π(s) [*batch, 1] V: the clamped actor mean, no noise (evaluation).
+        """π(s) ``[*batch, 1]`` V: the clamped actor mean, no noise (evaluation).
 
         Args:
-            obs: [*batch, n] observation in physical units, B elements in ``*batch``.
+            obs: ``[*batch, n]`` observation in physical units, B elements in ``batch``.
         """
         flat, lead = self._flat("observation", obs, self.state_scale.numel())
         return self.actor(self.normalize(flat)).reshape(*lead, -1)
@@ -181,10 +181,10 @@ class ActorCriticLearner(nn.Module):
         """Exploring action for every learner (SPEC.md §6.4).
 
         Args:
-            obs: [*batch, n] observation in physical units (B elements in ``*batch``).
+            obs: ``[*batch, n]`` observation in physical units (B elements in ``batch``).
 
         Returns:
-            action [*batch, 1] = clamp(π(s) + ε, ±u_max), action_mean π(s), ε unclipped.
+            action ``[*batch, 1]`` = clamp(π(s) + ε, ±u_max), action_mean π(s), ε unclipped.
         """
         return self.explore(obs, self.greedy(obs))
 
@@ -192,7 +192,7 @@ class ActorCriticLearner(nn.Module):
     def explore(
         self, obs: torch.Tensor, mean: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Add this step's noise draw to the greedy ``mean`` = π(``obs``) [*batch, 1].
+        """Add this step's noise draw to the greedy ``mean`` = π(``obs``) ``[*batch, 1]``.
 
         Returns (action, action_mean, ε) like :meth:`act`; one draw per learner per call.
         """
