@@ -71,6 +71,7 @@ def _train(args: argparse.Namespace) -> int:
         stop_when_converged=args.stop_when_converged,
         reference_mode=args.reference_mode,
         dtype=args.dtype,
+        env=args.env,
     )
     bar = None
     if not args.quiet:
@@ -211,6 +212,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--stop-when-converged",
         action="store_true",
         help="stop once every learner met both rise-time rules",
+    )
+    tr.add_argument(
+        "--env",
+        default="pendulum_swingup",
+        choices=("pendulum_swingup", "gym:Pendulum-v1"),
+        help="the paper's DC-motor pendulum (default; --setting picks its bound) or an env "
+        "preset: gym:Pendulum-v1 (Gymnasium, threshold −400, docs/other_env.rst)",
     )
     tr.add_argument(
         "--reference-mode",

@@ -30,22 +30,34 @@ def main(argv: list[str] | None = None) -> torch.Tensor:
     torch.set_num_threads(1)
 
     B = args.learners
-    env = PendulumSwingUpEnv.hard(B)                       # B pendulums, one per learner
-    learner = ActorCriticLearner(B, "mlac", DYNA_MLAC.learner, seeds=range(B),
-                                 u_max=env.u_max, use_model=True)
-    planner = DynaPlanner(learner, DYNA_MLAC.planner, swingup_reward,
-                          env.observation_low, env.observation_high)
-    collector = Collector(env, learner.policy_module(), frames_per_batch=B,
-                          total_frames=B * env.max_steps * args.episodes,
-                          auto_register_policy_transforms=False)
+    env = PendulumSwingUpEnv.hard(B)  # B pendulums, one per learner
+    learner = ActorCriticLearner(
+        B, "mlac", DYNA_MLAC.learner, seeds=range(B), u_max=env.u_max, use_model=True
+    )
+    planner = DynaPlanner(
+        learner, DYNA_MLAC.planner, swingup_reward, env.observation_low, env.observation_high
+    )
+    collector = Collector(
+        env,
+        learner.policy_module(),
+        frames_per_batch=B,
+        total_frames=B * env.max_steps * args.episodes,
+        auto_register_policy_transforms=False,
+    )
     eval_env = PendulumSwingUpEnv.hard(B)
     curves = []
-    for batch in collector:                                # batch: [B, 1] transitions
+    for batch in collector:  # batch: [B, 1] transitions
         step = batch[:, 0]
-        learner.update(step["observation"], step["action"], step["exploration_noise"],
-                       step["next", "reward"], step["next", "observation"], step["next", "done"])
-        planner.plan(args.updates)                         # next action comes after planning
-        if bool(step["next", "done"].all()):               # end of episode: greedy evaluation
+        learner.update(
+            step["observation"],
+            step["action"],
+            step["exploration_noise"],
+            step["next", "reward"],
+            step["next", "observation"],
+            step["next", "done"],
+        )
+        planner.plan(args.updates)  # next action comes after planning
+        if bool(step["next", "done"].all()):  # end of episode: greedy evaluation
             curves.append(greedy_returns(learner, eval_env, env.max_steps))
             print(f"episode {len(curves)}: mean greedy return {curves[-1].mean():.0f}")
     collector.shutdown()

@@ -29,12 +29,17 @@ import torch
 from torchrl.trainers import Trainer, TrainerHookBase
 
 from .._validation import check_choice, check_int
+from ..envs.presets import get_env_preset
 from ..params import get_preset, reference_preset
 from ..trainers import SETTINGS, LLRActorCriticTrainer, make_trainer
+from ..trainers.trainer import make_env_trainer
 from .loggers import LOGGERS, EpisodeLogger, make_logger
 from .stats import cell_stats, first_above, k_in_a_row
 
-__all__ = ["RunConfig", "atomic_write_text", "load_summary", "run", "summarize_curves"]
+#: ``RunConfig.env`` of the paper's DC-motor pendulum.
+PLANT = "pendulum_swingup"
+
+__all__ = ["PLANT", "RunConfig", "atomic_write_text", "load_summary", "run", "summarize_curves"]
 
 
 @dataclass(frozen=True)
@@ -53,6 +58,9 @@ class RunConfig:
         reference_mode: every replayable artefact of the authors' code at once
             (:func:`~dynamlac_torch.params.reference_preset`); ``overrides`` apply after it.
         dtype: ``float64`` (default) or ``float32``: the env's and every memory's dtype.
+        env: ``pendulum_swingup`` (the paper's plant, ``setting`` picks its bound) or an env
+            preset of :mod:`~dynamlac_torch.envs.presets` (e.g. ``gym:Pendulum-v1``), whose
+            parameter changes apply before ``overrides``.
         rise_k: window of the k_in_a_row rule.
         stop_when_converged: stop once every learner met both rules (SPEC.md §13.5); rise
             times are unaffected, later curve values are absent.
@@ -69,6 +77,7 @@ class RunConfig:
     planner_overrides: dict[str, Any] = field(default_factory=dict)
     reference_mode: bool = False
     dtype: str = "float64"
+    env: str = "pendulum_swingup"
 
     def __post_init__(self) -> None:
         preset = get_preset(self.algorithm)
@@ -91,18 +100,24 @@ class RunConfig:
         if self.planner_overrides and preset.planner is None:
             raise ValueError(f"planner_overrides apply to the Dyna algorithms, not {preset.name}")
         check_choice("dtype", self.dtype, ("float64", "float32"))
+        if self.env != PLANT:
+            get_env_preset(self.env)  # a clear error for an unknown env
         if not isinstance(self.reference_mode, bool):
             raise TypeError(f"reference_mode must be a bool, got {self.reference_mode!r}")
         self.preset()  # validates the overrides (LearnerParams checks every field)
 
     @property
     def threshold(self) -> float:
+        if self.env != PLANT:
+            return get_env_preset(self.env).threshold
         return SETTINGS[self.setting]["threshold"]
 
     def preset(self):
         preset = get_preset(self.algorithm)
         if self.reference_mode:
             preset = reference_preset(preset)
+        if self.env != PLANT:
+            preset = get_env_preset(self.env).apply(preset)
         if self.overrides:
             unknown = set(self.overrides) - set(preset.learner.__dataclass_fields__)
             if unknown:
@@ -291,16 +306,27 @@ def run(
         if log_state is None:
             log.hparams(config.to_dict())
     if remaining > 0:
-        trainer = make_trainer(
-            config.preset(),
-            B,
-            list(config.seeds),
-            setting=config.setting,
+        common = dict(
             episodes=remaining,
             progress_bar=progress,
             stop_when_converged=config.stop_when_converged,
             dtype=getattr(torch, config.dtype),
         )
+        if config.env == PLANT:
+            trainer = make_trainer(
+                config.preset(), B, list(config.seeds), setting=config.setting, **common
+            )
+        else:
+            # The env's start states come from its seed; a resumed run skips the episodes
+            # already played, so it sees the same starts as an uninterrupted one.
+            trainer = make_env_trainer(
+                config.preset(),
+                config.env,
+                list(config.seeds),
+                env_seed=config.seeds[0],
+                skip_episodes=episodes_done,
+                **common,
+            )
         if state is not None:
             trainer.learner.load_state_dict(state["learner"])
             if trainer.planner_hook is not None:

@@ -56,17 +56,23 @@ class GreedyEvaluationHook(TrainerHookBase):
         max_steps: evaluation episode length.
         stop_rule: optional ``rule(curves [B, E]) -> bool``; when it returns True the trainer is
             asked to stop after this episode (e.g. :func:`converged_rule`).
+        evaluate: optional ``evaluate(learner) -> [B]`` used instead of one rollout on ``env``
+            (e.g. :class:`~dynamlac_torch.envs.gym_pendulum.FixedStartEvaluator`).
     """
 
     def __init__(
         self,
         learner: ActorCriticLearner,
-        env: EnvBase,
+        env: EnvBase | None,
         max_steps: int,
         stop_rule: Callable[[torch.Tensor], bool] | None = None,
+        evaluate: Callable[[ActorCriticLearner], torch.Tensor] | None = None,
     ) -> None:
+        if env is None and evaluate is None:
+            raise ValueError("GreedyEvaluationHook needs an eval env or an evaluate function")
         self.learner = learner
         self.env = env
+        self.evaluate = evaluate
         self.max_steps = max_steps
         self.stop_rule = stop_rule
         self.trainer: Trainer | None = None
@@ -86,7 +92,10 @@ class GreedyEvaluationHook(TrainerHookBase):
     def __call__(self, batch: TensorDictBase | None) -> dict[str, Any] | None:
         if batch is None or not bool(batch["next", "done"].all()):
             return None
-        returns = greedy_returns(self.learner, self.env, self.max_steps)
+        if self.evaluate is not None:
+            returns = self.evaluate(self.learner)
+        else:
+            returns = greedy_returns(self.learner, self.env, self.max_steps)
         self._returns.append(returns.to(torch.float64).cpu())
         if self.stop_rule is not None and self.trainer is not None and self.stop_rule(self.curves):
             self.trainer.request_stop("stop rule met")

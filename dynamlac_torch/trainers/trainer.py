@@ -94,6 +94,8 @@ class LLRActorCriticTrainer(Trainer):
         env: the training env with batch [B] (one pendulum per learner).
         episodes: learning episodes E (each ``max_steps`` control steps).
         eval_env: a separate env for the greedy evaluation (default: a copy of ``env``'s kind).
+        evaluate: ``evaluate(learner) -> [B]`` greedy returns, instead of a rollout on
+            ``eval_env`` (e.g. a fixed set of start states).
         max_steps: steps per episode (default: ``env.max_steps``).
         planner_hook: a :class:`~dynamlac_torch.trainers.DynaPlanningHook` (Dyna) or None.
         stop_rule: ``rule(curves [B, E]) -> bool`` checked after every evaluation; True stops
@@ -113,6 +115,7 @@ class LLRActorCriticTrainer(Trainer):
         episodes: int,
         *,
         eval_env: EnvBase | None = None,
+        evaluate=None,
         max_steps: int | None = None,
         planner_hook=None,
         stop_rule=None,
@@ -131,7 +134,7 @@ class LLRActorCriticTrainer(Trainer):
         if max_steps is None:
             raise ValueError("max_steps is required for an env without a max_steps attribute")
         check_int("max_steps", max_steps, 1)
-        if eval_env is None:
+        if eval_env is None and evaluate is None:
             if not isinstance(env, PendulumSwingUpEnv):
                 raise ValueError("eval_env is required for envs other than PendulumSwingUpEnv")
             eval_env = PendulumSwingUpEnv(
@@ -174,7 +177,7 @@ class LLRActorCriticTrainer(Trainer):
         self.planner_hook = planner_hook
         if planner_hook is not None:
             planner_hook.register(self)
-        self.evaluator = GreedyEvaluationHook(learner, eval_env, max_steps, stop_rule)
+        self.evaluator = GreedyEvaluationHook(learner, eval_env, max_steps, stop_rule, evaluate)
         self.evaluator.register(self)
 
     @property
@@ -264,6 +267,67 @@ def trainer_for_preset(
         )
         hook = DynaPlanningHook(planner, preset.planner.planning_steps)
     return LLRActorCriticTrainer(learner, env, episodes, planner_hook=hook, **trainer_kwargs)
+
+
+def make_env_trainer(
+    algorithm: str | AlgorithmPreset,
+    env_name: str,
+    seeds: Sequence[int],
+    episodes: int,
+    *,
+    dtype: torch.dtype = torch.float64,
+    env_seed: int = 0,
+    skip_episodes: int = 0,
+    stop_when_converged: bool = False,
+    **trainer_kwargs,
+) -> LLRActorCriticTrainer:
+    """The trainer of one algorithm on an env preset (``dynamlac train --env NAME``).
+
+    ``algorithm`` by name takes its Table I parameters with the env preset's changes
+    (:meth:`~dynamlac_torch.envs.presets.EnvPreset.apply`); an :class:`AlgorithmPreset` is used
+    as given. B = len(seeds) learners on B copies of the env seeded from ``env_seed``, with the
+    env preset's greedy evaluation. ``skip_episodes`` resets the env that many times first
+    (a resumed run sees the start states an uninterrupted one would).
+    """
+    from ..envs.presets import get_env_preset
+    from ..planning import DynaPlanner
+    from .dyna import DynaPlanningHook
+
+    ep = get_env_preset(env_name)
+    preset = ep.apply(get_preset(algorithm)) if isinstance(algorithm, str) else algorithm
+    seeds = list(seeds)
+    B = len(seeds)
+    env = ep.make_env(B, env_seed, dtype)
+    for _ in range(skip_episodes):
+        env.reset()
+    learner = ActorCriticLearner(
+        B,
+        preset.rule,
+        preset.learner,
+        seeds,
+        u_max=ep.u_max,
+        use_model=preset.uses_model,
+        state_dim=len(ep.observation_low),
+        angle_index=ep.angle_index,
+        dtype=dtype,
+    )
+    hook = None
+    if preset.planner is not None:
+        planner = DynaPlanner(
+            learner, preset.planner, ep.reward_fn, ep.observation_low, ep.observation_high
+        )
+        hook = DynaPlanningHook(planner, preset.planner.planning_steps)
+    if stop_when_converged:
+        trainer_kwargs.setdefault("stop_rule", converged_rule(ep.threshold))
+    return LLRActorCriticTrainer(
+        learner,
+        env,
+        episodes,
+        evaluate=ep.make_evaluate(B),
+        max_steps=ep.max_steps,
+        planner_hook=hook,
+        **trainer_kwargs,
+    )
 
 
 def env_reward_fn(env: PendulumSwingUpEnv):
