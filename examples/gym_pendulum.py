@@ -11,9 +11,10 @@ random state and truncates after 200 steps; its reward is −(θ² + 0.1·θ̇²
 * the critic's bounds follow the reward scale (V ≥ −16.3 / (1 − γ));
 * the greedy evaluation runs from 10 fixed start states, the same for every learner and episode.
 
-The same run from the command line::
+The same run from the command line (8 learners, 100 episodes)::
 
-    dynamlac train --env gym:Pendulum-v1 --algo dyna-mlac --updates 16 --seeds 8 --episodes 100 --out runs/pv1
+    dynamlac train --env gym:Pendulum-v1 --algo dyna-mlac --updates 16 --seeds 8 \
+        --episodes 100 --out runs/pv1
 
     python examples/gym_pendulum.py --learners 4 --episodes 20 --updates 16
 """

@@ -21,10 +21,15 @@ def test_own_pipeline_example():
     assert curves.shape == (2, 2) and bool(torch.isfinite(curves).all())
 
 
-def test_gym_pendulum_example():
+def test_gym_pendulum_example_learns():
+    """MLAC on Pendulum-v1 at a small budget: the greedy return (mean over the 10 fixed starts)
+    of the last two episodes beats the first two by far more than a frozen policy could (its
+    curve would be flat: the starts are the same every episode)."""
     pytest.importorskip("gymnasium")
-    curves = load("gym_pendulum").main(["--learners", "2", "--episodes", "2", "--updates", "2"])
-    assert curves.shape == (2, 2) and bool((curves <= 0).all())
+    curves = load("gym_pendulum").main(["--algo", "mlac", "--learners", "2", "--episodes", "8"])
+    assert curves.shape == (2, 8) and bool((curves <= 0).all())
+    first, last = curves[:, :2].mean().item(), curves[:, -2:].mean().item()
+    assert last > first + 150, (first, last)
 
 
 def test_examples_are_all_tested():
