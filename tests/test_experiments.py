@@ -6,6 +6,7 @@ import os
 
 import pytest
 import torch
+from conftest import run_interrupted
 
 from dynamlac_torch.cli import main
 from dynamlac_torch.experiments import (
@@ -94,15 +95,7 @@ def test_run_writes_files_and_resumes_bitwise(tmp_path, CFG):
     ref = read_curves(str(tmp_path / "full"))
     assert ref.shape == (2, 3)
 
-    class Stop(Exception):
-        pass
-
-    def stop_after_first(e):
-        if e == 1:
-            raise Stop
-
-    with pytest.raises(Stop):
-        run(CFG, str(tmp_path / "cut"), on_episode=stop_after_first)
+    run_interrupted(CFG, tmp_path / "cut")
     assert not (tmp_path / "cut" / "summary.json").exists()
     resumed = run(CFG, str(tmp_path / "cut"))
     assert torch.equal(read_curves(str(tmp_path / "cut")), ref)

@@ -4,6 +4,7 @@ import csv
 import importlib.util
 
 import pytest
+from conftest import run_interrupted
 
 from dynamlac_torch.cli import main
 from dynamlac_torch.experiments import RunConfig, read_curves, run
@@ -20,15 +21,7 @@ def scalars(path: str) -> list[tuple[int, float]]:
 def test_csv_logger_through_the_cli_resume_continues_the_same_run(tmp_path, capsys):
     out = tmp_path / "run"
 
-    class Stop(Exception):
-        pass
-
-    def stop_after_first(e):
-        if e == 1:
-            raise Stop
-
-    with pytest.raises(Stop):
-        run(CFG, str(out), on_episode=stop_after_first, logger="csv", logger_name="dyna_sac")
+    run_interrupted(CFG, out, logger="csv", logger_name="dyna_sac")
     args = ["train", "--algo", "dyna-sac", "--updates", "2", "--seeds", "2", "--episodes", "3"]
     assert main([*args, "--out", str(out), "--logger", "--quiet"]) == 0
     capsys.readouterr()

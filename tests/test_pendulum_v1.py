@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 import torch
+from conftest import run_interrupted
 
 gym = pytest.importorskip("gymnasium")
 
@@ -80,15 +81,7 @@ def test_run_resumes_bitwise_on_pendulum_v1(tmp_path):
     cfg = RunConfig("dyna_sac", "hard", 2, (0, 1), planning_steps=2, env="gym:Pendulum-v1")
     full = run(cfg, str(tmp_path / "full"))
 
-    class Stop(Exception):
-        pass
-
-    def stop(e):
-        if e == 1:
-            raise Stop
-
-    with pytest.raises(Stop):
-        run(cfg, str(tmp_path / "cut"), on_episode=stop)
+    run_interrupted(cfg, tmp_path / "cut")
     resumed = run(cfg, str(tmp_path / "cut"))
     assert torch.equal(read_curves(str(tmp_path / "cut")), read_curves(str(tmp_path / "full")))
     assert resumed["planning"] == full["planning"]

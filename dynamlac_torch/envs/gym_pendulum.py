@@ -94,23 +94,22 @@ def pendulum_v1_reward(state: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
     return -(th**2 + 0.1 * state[:, 1:2] ** 2 + 0.001 * u.clamp(-2.0, 2.0) ** 2)
 
 
-def make_pendulum_v1(num_envs: int, seed: int, *, dtype: torch.dtype = torch.float64):
+def make_pendulum_v1(
+    num_envs: int, seed: int, *, dtype: torch.dtype = torch.float64, angle: bool = True
+):
     """``num_envs`` Gymnasium Pendulum-v1 envs (``SerialEnv`` of ``GymEnv``) observing (θ, θ̇).
 
     Observations and rewards are cast to ``dtype``, actions back to float32; the batch is
-    seeded with ``seed`` (torchrl gives the sub-envs seed, seed + 1, ...).
+    seeded with ``seed`` (torchrl gives the sub-envs seed, seed + 1, ...). ``angle=False``
+    keeps Pendulum-v1's own (cos θ, sin θ, θ̇) observation (for comparison: the learners do not
+    learn from it, see ``docs/other_env.rst``).
     """
+    cast = DTypeCastTransform(
+        torch.float32, dtype, in_keys=["observation", "reward"], in_keys_inv=["action"]
+    )
+    transforms = [AngleObservation(PENDULUM_V1_LOW[1:], PENDULUM_V1_HIGH[1:])] if angle else []
     env = TransformedEnv(
-        SerialEnv(num_envs, partial(GymEnv, "Pendulum-v1")),
-        Compose(
-            AngleObservation(PENDULUM_V1_LOW[1:], PENDULUM_V1_HIGH[1:]),
-            DTypeCastTransform(
-                torch.float32,
-                dtype,
-                in_keys=["observation", "reward"],
-                in_keys_inv=["action"],
-            ),
-        ),
+        SerialEnv(num_envs, partial(GymEnv, "Pendulum-v1")), Compose(*transforms, cast)
     )
     env.set_seed(seed)
     return env
@@ -131,14 +130,22 @@ class FixedStartEvaluator:
         starts: M (default 10).
         seed: seed of the start states (default 12345).
         max_steps: episode length (Pendulum-v1: 200).
+        angle: the learners observe (θ, θ̇) (default) or Pendulum-v1's (cos θ, sin θ, θ̇).
     """
 
     def __init__(
-        self, num_learners: int, starts: int = 10, seed: int = 12345, max_steps: int = 200
+        self,
+        num_learners: int,
+        starts: int = 10,
+        seed: int = 12345,
+        max_steps: int = 200,
+        *,
+        angle: bool = True,
     ) -> None:
         import gymnasium as gym
 
         self.num_learners, self.max_steps = int(num_learners), int(max_steps)
+        self.angle = bool(angle)
         rng = np.random.default_rng(seed)
         self.start_states = np.stack(
             [rng.uniform(-np.pi, np.pi, starts), rng.uniform(-1.0, 1.0, starts)], axis=1
@@ -156,7 +163,8 @@ class FixedStartEvaluator:
         returns = np.zeros(B * M)
         obs = np.stack([env._get_obs() for env in self._envs])  # [B·M, 3] float32
         for _ in range(self.max_steps):
-            s = _angle(torch.as_tensor(obs, dtype=learner.dtype)).reshape(B, M, 2)
+            s = torch.as_tensor(obs, dtype=learner.dtype)
+            s = (_angle(s) if self.angle else s).reshape(B, M, -1)
             u = learner.actor.query_grid(learner.normalize(s)).reshape(B * M).double().numpy()
             for i, env in enumerate(self._envs):
                 o, r, *_ = env.step(np.array([u[i]], dtype=np.float32))

@@ -33,8 +33,25 @@ def _save(fig, path: str) -> str:
 def plot_fig2(out: str, meta: dict, done: list) -> str:
     by = {(c.algorithm, c.planning_steps): CellStats(**s["stats"]["first_above"]) for c, s in done}
     setting = done[0][0].setting
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11.5, 4.2))
     for algo in ("dyna_sac", "dyna_mlac"):
+        # Second panel: the converged fraction per P, ours next to the paper's.
+        ours = [
+            (0 if P is None else math.log2(P), st.n_converged / st.n_runs)
+            for (a, P), st in sorted(by.items(), key=lambda kv: kv[0][1] or 0)
+            if a == algo or (P is None and a == NON_DYNA[algo])
+        ]
+        if ours:
+            ax2.plot(*zip(*ours, strict=True), "-o", color=COLORS[algo], label=f"{algo} (ours)")
+        paper2 = PAPER_FIG2[setting][algo]
+        ax2.plot(
+            [math.log2(q) for q in sorted(paper2)],
+            [paper2[q][0] / paper2[q][1] for q in sorted(paper2)],
+            "--",
+            color=COLORS[algo],
+            alpha=0.6,
+            label=f"{algo} (paper)",
+        )
         pts = []
         base = by.get((NON_DYNA[algo], None))
         if base is not None and base.mean is not None:  # the paper's 2^0 point
@@ -70,6 +87,12 @@ def plot_fig2(out: str, meta: dict, done: list) -> str:
     )
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
+    ax2.set_xlabel("log2(updates per control step)")
+    ax2.set_ylabel("converged fraction (first_above within the budget)")
+    ax2.set_ylim(0, 1.05)
+    ax2.set_title("learners that reach the threshold")
+    ax2.grid(alpha=0.3)
+    ax2.legend(fontsize=8)
     return _save(fig, os.path.join(out, f"{meta['figure']}.png"))
 
 

@@ -8,9 +8,9 @@ import statistics
 
 from .grids import PAPER_FIG2, PAPER_FIG3, PAPER_NON_DYNA
 from .runner import atomic_write_text, read_curves
-from .stats import CellStats
+from .stats import CellStats, fisher_exact_p
 
-__all__ = ["end_performance", "paper_fig2", "write_report"]
+__all__ = ["cell_mode", "end_performance", "paper_fig2", "write_report"]
 
 
 def paper_fig2(setting: str, algorithm: str, planning_steps: int | None):
@@ -31,6 +31,11 @@ def end_performance(curves) -> tuple[float, float | None, int]:
     mean = statistics.fmean(last)
     half = 1.96 * statistics.stdev(last) / math.sqrt(n) if n > 1 else None
     return mean, half, n
+
+
+def cell_mode(summary: dict) -> str:
+    """``reference`` for a run in the authors' code's mode, else ``default``."""
+    return "reference" if summary["config"].get("reference_mode") else "default"
 
 
 def _cell_name(d: dict) -> str:
@@ -84,11 +89,15 @@ def write_report(out: str, meta: dict, done: list, figures: list[str]) -> str:
             f"Rise time in learning episodes (threshold {thr}); mean [95% CI] (converged/runs). "
             "`first_above` is the published figures' rule; the paper's numbers are "
             "`first_above` (32 runs hard, 40 normal). The P = 1 paper entry of Dyna is the "
-            "SAC/MLAC value; our genuine P = 1 Dyna runs have no published counterpart.",
+            "SAC/MLAC value; our genuine P = 1 Dyna runs have no published counterpart. "
+            "Fisher p: two-sided Fisher exact test of our converged count against the paper's. "
+            "Mode: `default` (exact search, SPEC.md) or `reference` (the authors' code, "
+            "`reference_mode=True`).",
             "",
-            "| algorithm | P | episodes | ours first_above | paper | CIs overlap | "
+            "| algorithm | P | episodes | mode | ours first_above | paper | CIs overlap | "
+            "converged ours / paper | Fisher p | "
             "ours k_in_a_row (3) | ours first ≥ thr−100 | wall [s] |",
-            "|---|---|---|---|---|---|---|---|---|",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         for cell, s in done:
             st = {r: CellStats(**s["stats"][r]) for r in s["stats"]}
@@ -97,8 +106,14 @@ def write_report(out: str, meta: dict, done: list, figures: list[str]) -> str:
             ptxt = "–" if p is None else f"{p[2]:.1f} [{p[3]:.1f}, {p[4]:.1f}] ({p[0]}/{p[1]})"
             ov = "–" if p is None else _overlap(fa.ci_low, fa.ci_high, p[3], p[4])
             P = "–" if cell.planning_steps is None else cell.planning_steps
+            conv = f"{fa.n_converged}/{fa.n_runs}"
+            fisher = "–"
+            if p is not None:
+                conv += f" / {p[0]}/{p[1]}"
+                fisher = f"{fisher_exact_p(fa.n_converged, fa.n_runs, p[0], p[1]):.2g}"
             lines.append(
-                f"| {cell.algorithm} | {P} | {cell.episodes} | {fa.format()} | {ptxt} | {ov} | "
+                f"| {cell.algorithm} | {P} | {cell.episodes} | {cell_mode(s)} | {fa.format()} | "
+                f"{ptxt} | {ov} | {conv} | {fisher} | "
                 f"{st['k_in_a_row'].format()} | {st['first_above_relaxed'].format()} | "
                 f"{s['wall_time_s']:.0f} |"
             )

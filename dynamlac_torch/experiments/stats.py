@@ -86,3 +86,12 @@ def cell_stats(rise_times) -> CellStats:
     sd = statistics.stdev(conv)
     half = 1.96 * sd / math.sqrt(c)
     return CellStats(n, c, n - c, frac, mean, sd, mean - half, mean + half, median)
+
+
+def fisher_exact_p(conv_a: int, runs_a: int, conv_b: int, runs_b: int) -> float:
+    """Two-sided Fisher exact p of converged counts conv_a/runs_a against conv_b/runs_b
+    (``scipy.stats.fisher_exact`` on the 2×2 table converged / never)."""
+    from scipy.stats import fisher_exact
+
+    table = [[conv_a, runs_a - conv_a], [conv_b, runs_b - conv_b]]
+    return float(fisher_exact(table, alternative="two-sided").pvalue)
