@@ -1,0 +1,97 @@
+"""Table of the issue-21 ablation arms: ``python docs/results/ablation/summarize.py RUNS``.
+
+RUNS holds one ``arms.py`` output folder per arm (finished: ``summary.json`` and
+``curves.csv``; stopped early: ``checkpoint.pt``). For every arm it writes
+``docs/results/ablation/<arm>/curves.csv`` (per-learner greedy returns of the episodes run)
+and then ``table.rst``: learners that reach −1700 (``first_above``) within the episodes run,
+their mean rise time [95% CI], Fisher exact p against the default cell's count over the same
+episodes (seeds 0–31, ``docs/results/fig2a``) and against the paper's count (full budget).
+"""
+
+import os
+import sys
+
+import torch
+
+from dynamlac_torch.experiments.grids import PAPER_FIG2
+from dynamlac_torch.experiments.runner import atomic_write_text, curves_csv, read_curves
+from dynamlac_torch.experiments.stats import cell_stats, first_above, fisher_exact_p
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+FIG2A = os.path.join(HERE, "..", "fig2a", "cells")
+SEEDS = tuple(range(1000, 1016))
+ORDER = (
+    "dyna_sac_P128_reference",
+    "dyna_sac_P128_stale_tree",
+    "dyna_sac_P512_stale_tree",
+    "dyna_sac_P512_reference",
+    "dyna_mlac_P128_before_planning",
+    "dyna_mlac_P128_reference",
+    "dyna_sac_P512_halved",
+)
+BUDGET = {128: 50, 512: 30}
+
+
+def arm_curves(d: str) -> torch.Tensor | None:
+    if os.path.exists(os.path.join(d, "curves.csv")) and os.path.exists(
+        os.path.join(d, "summary.json")
+    ):
+        return read_curves(d)
+    ckpt = os.path.join(d, "checkpoint.pt")
+    if os.path.exists(ckpt):
+        return torch.load(ckpt, weights_only=False)["curves"]
+    return None
+
+
+def main(runs: str) -> None:
+    rows = []
+    for arm in ORDER:
+        c = arm_curves(os.path.join(runs, arm))
+        if c is None or c.shape[1] == 0:
+            continue
+        algo, p_txt = arm.split("_P")
+        P, what = int(p_txt.split("_", 1)[0]), p_txt.split("_", 1)[1]
+        algo = algo  # dyna_sac / dyna_mlac
+        out = os.path.join(HERE, arm)
+        os.makedirs(out, exist_ok=True)
+        atomic_write_text(os.path.join(out, "curves.csv"), curves_csv(c, SEEDS))
+        E = c.shape[1]
+        st = cell_stats([first_above(r.tolist(), -1700.0) for r in c])
+        base = read_curves(os.path.join(FIG2A, f"{algo}_hard_P{P}"))[:, :E]
+        base_conv = int((base >= -1700).any(1).sum())
+        paper = PAPER_FIG2["hard"][algo][P]
+        n = st.n_converged
+        mean = "–" if st.mean is None else f"{st.mean:.1f}"
+        if st.ci_low is not None:
+            mean += f" [{st.ci_low:.1f}, {st.ci_high:.1f}]"
+        rows.append(
+            (
+                f"{algo} P = {P}",
+                what.replace("_", " "),
+                f"{E} of {BUDGET[P]}",
+                f"{n}/16",
+                mean,
+                f"{base_conv}/32, p = {fisher_exact_p(n, 16, base_conv, 32):.2g}",
+                f"{paper[0]}/{paper[1]}, p = {fisher_exact_p(n, 16, paper[0], paper[1]):.2g}",
+            )
+        )
+    head = (
+        "cell",
+        "arm",
+        "episodes run",
+        "converged",
+        "rise time",
+        "default, same episodes",
+        "paper (full budget)",
+    )
+    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
+    line = " ".join("=" * w for w in widths)
+    text = [line, " ".join(h.ljust(w) for h, w in zip(head, widths, strict=True)), line]
+    text += [" ".join(v.ljust(w) for v, w in zip(r, widths, strict=True)) for r in rows]
+    text.append(line)
+    atomic_write_text(os.path.join(HERE, "table.rst"), "\n".join(text) + "\n")
+    print("\n".join(text))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1] if len(sys.argv) > 1 else "runs/ablation")
