@@ -10,6 +10,7 @@ import os
 
 from dynamlac_torch.experiments import cell_stats, first_above, k_in_a_row
 from dynamlac_torch.experiments.report import paper_fig2
+from dynamlac_torch.experiments.stats import fisher_exact_p
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 rows = []
@@ -29,14 +30,17 @@ for path in sorted(glob.glob(os.path.join(HERE, "*.json"))):
     ov = "–"
     if p is not None and fa.ci_low is not None:
         ov = "yes" if fa.ci_low <= p[4] and p[3] <= fa.ci_high else "no"
+    fisher = "–" if p is None else f"{fisher_exact_p(fa.n_converged, fa.n_runs, p[0], p[1]):.2g}"
     rows.append(
         (
             algo,
             "–" if P is None else str(P),
             str(len(curves[0])),
+            d.get("mode", "default"),
             fa.format(),
             ptxt,
             ov,
+            fisher,
             kr.format(),
             rel.format(),
             f"{d['wall_time_s'] / 60:.1f}",
@@ -46,9 +50,11 @@ header = (
     "algorithm",
     "P",
     "episodes",
+    "mode",
     "ours first_above",
     "paper",
     "CIs overlap",
+    "Fisher p",
     "ours 3 in a row",
     "ours first ≥ −1800",
     "wall [min]",
