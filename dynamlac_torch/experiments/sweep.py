@@ -164,7 +164,7 @@ RULES = ("first_above", "k_in_a_row", "k_in_a_row_window_end", "first_above_rela
 
 def aggregate(out: str) -> dict:
     """Rebuild ``rise_times.csv``, ``report.md`` and the figures from the cells' result files."""
-    from .report import write_report
+    from .report import cell_mode, write_report
 
     meta, done = load_cells(out)
     buf = io.StringIO()
@@ -178,6 +178,7 @@ def aggregate(out: str) -> dict:
             "component",
             "memory",
             "episodes",
+            "mode",
             "learner",
             "seed",
             *RULES,
@@ -197,6 +198,7 @@ def aggregate(out: str) -> dict:
                     cell.component or "",
                     cell.memory or "",
                     cell.episodes,
+                    cell_mode(s),
                     b,
                     seed,
                     *["" if rt[r][b] is None else rt[r][b] for r in RULES],
