@@ -213,10 +213,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="stop once every learner met both rise-time rules",
     )
+    from .envs.presets import ENV_PRESETS
+
     tr.add_argument(
         "--env",
         default="pendulum_swingup",
-        choices=("pendulum_swingup", "gym:Pendulum-v1"),
+        choices=("pendulum_swingup", *ENV_PRESETS),
         help="the paper's DC-motor pendulum (default; --setting picks its bound) or an env "
         "preset: gym:Pendulum-v1 (Gymnasium, threshold −400, docs/other_env.rst)",
     )

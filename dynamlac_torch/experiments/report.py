@@ -10,7 +10,16 @@ from .grids import PAPER_FIG2, PAPER_FIG3, PAPER_NON_DYNA
 from .runner import atomic_write_text, read_curves
 from .stats import CellStats, fisher_exact_p
 
-__all__ = ["cell_mode", "end_performance", "paper_fig2", "write_report"]
+__all__ = ["cell_mode", "end_performance", "paper_fig2", "rst_table", "write_report"]
+
+
+def rst_table(header, rows) -> str:
+    """A reStructuredText simple table of ``header`` and ``rows`` (sequences of strings)."""
+    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+    line = "  ".join("=" * w for w in widths)
+    body = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in rows]
+    head = "  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True)).rstrip()
+    return "\n".join([line, head, line, *body, line]) + "\n"
 
 
 def paper_fig2(setting: str, algorithm: str, planning_steps: int | None):

@@ -14,6 +14,7 @@ import sys
 import torch
 
 from dynamlac_torch.experiments.grids import PAPER_FIG2
+from dynamlac_torch.experiments.report import rst_table
 from dynamlac_torch.experiments.runner import atomic_write_text, curves_csv, read_curves
 from dynamlac_torch.experiments.stats import cell_stats, first_above, fisher_exact_p
 
@@ -84,13 +85,9 @@ def main(runs: str) -> None:
         "default, same episodes",
         "paper (full budget)",
     )
-    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
-    line = " ".join("=" * w for w in widths)
-    text = [line, " ".join(h.ljust(w) for h, w in zip(head, widths, strict=True)), line]
-    text += [" ".join(v.ljust(w) for v, w in zip(r, widths, strict=True)) for r in rows]
-    text.append(line)
-    atomic_write_text(os.path.join(HERE, "table.rst"), "\n".join(text) + "\n")
-    print("\n".join(text))
+    text = rst_table(head, rows)
+    atomic_write_text(os.path.join(HERE, "table.rst"), text)
+    print(text)
 
 
 if __name__ == "__main__":

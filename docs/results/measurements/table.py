@@ -9,7 +9,7 @@ import json
 import os
 
 from dynamlac_torch.experiments import cell_stats, first_above, k_in_a_row
-from dynamlac_torch.experiments.report import paper_fig2
+from dynamlac_torch.experiments.report import paper_fig2, rst_table
 from dynamlac_torch.experiments.stats import fisher_exact_p
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -62,11 +62,4 @@ header = (
 # Grid order: SAC, MLAC, then each Dyna algorithm by increasing P.
 ORDER = {"sac": 0, "mlac": 1, "dyna_sac": 2, "dyna_mlac": 3}
 rows.sort(key=lambda r: (ORDER[r[0]], 0 if r[1] == "–" else int(r[1])))
-widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(header)]
-line = "  ".join("=" * w for w in widths)
-print(line)
-print("  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True)))
-print(line)
-for r in rows:
-    print("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)))
-print(line)
+print(rst_table(header, rows), end="")

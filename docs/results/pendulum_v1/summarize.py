@@ -15,6 +15,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from dynamlac_torch.experiments.report import rst_table
 from dynamlac_torch.experiments.runner import atomic_write_text, read_curves  # noqa: E402
 
 ALGOS = ("sac", "mlac", "dyna_sac", "dyna_mlac")
@@ -76,13 +77,9 @@ def main(root: str) -> None:
         "last 10 ≥ −400",
         "minutes",
     )
-    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
-    line = " ".join("=" * w for w in widths)
-    out = [line, " ".join(h.ljust(w) for h, w in zip(head, widths, strict=True)), line]
-    out += [" ".join(v.ljust(w) for v, w in zip(r, widths, strict=True)) for r in rows]
-    out.append(line)
-    atomic_write_text(os.path.join(root, "table.rst"), "\n".join(out) + "\n")
-    print("\n".join(out))
+    text = rst_table(head, rows)
+    atomic_write_text(os.path.join(root, "table.rst"), text)
+    print(text)
 
 
 if __name__ == "__main__":
