@@ -104,3 +104,18 @@ def test_run_config_reference_fields():
         RunConfig("sac", "hard", 2, (0,), planner_overrides={"sim_actor_lr": 1.0})
     with pytest.raises(ValueError, match="action_timing"):
         RunConfig("dyna_mlac", "hard", 2, (0,), overrides={"action_timing": "later"})
+
+
+def test_default_config_matches_the_committed_cells():
+    """New RunConfig fields at their defaults are left out of config.json, so the result
+    folders of earlier versions still match (and resume)."""
+    import json
+    import os
+
+    root = os.path.join(os.path.dirname(__file__), "..", "docs", "results", "fig2a", "cells")
+    for cell, cfg in [
+        ("sac_hard", RunConfig("sac", "hard", 300, tuple(range(32)))),
+        ("dyna_mlac_hard_P64", RunConfig("dyna_mlac", "hard", 50, tuple(range(32)), 64)),
+    ]:
+        with open(os.path.join(root, cell, "config.json")) as f:
+            assert json.load(f) == cfg.to_dict(), cell

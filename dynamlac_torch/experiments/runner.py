@@ -143,6 +143,7 @@ class RunConfig:
             ("planner_overrides", {}),
             ("reference_mode", False),
             ("dtype", "float64"),
+            ("env", PLANT),
         ):
             if d[name] == default:
                 del d[name]
