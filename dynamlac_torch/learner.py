@@ -155,9 +155,11 @@ class ActorCriticLearner(nn.Module):
             name, obs, shape=(self.num_learners, self.state_scale.numel()), dtype=self.dtype
         )
 
-    def _flat(self, name: str, x: torch.Tensor, width: int) -> tuple[torch.Tensor, torch.Size]:
+    def _flat(
+        self, name: str, x: torch.Tensor, width: int, *, finite: bool = True
+    ) -> tuple[torch.Tensor, torch.Size]:
         """``x`` ``[*batch, width]`` with B elements in ``batch`` → ([B, width], ``batch``)."""
-        check_tensor(name, x, dtype=self.dtype)
+        check_tensor(name, x, dtype=self.dtype, finite=finite)
         lead = x.shape[:-1]
         if x.dim() < 2 or x.shape[-1] != width or lead.numel() != self.num_learners:
             raise ValueError(
@@ -196,7 +198,9 @@ class ActorCriticLearner(nn.Module):
 
         Returns (action, action_mean, ε) like :meth:`act`; one draw per learner per call.
         """
-        obs, lead = self._flat("observation", obs, self.state_scale.numel())
+        # The observation's values were checked where π(obs) was computed (greedy); here only
+        # its shape matters (one host read fewer per control step).
+        obs, lead = self._flat("observation", obs, self.state_scale.numel(), finite=False)
         mean, _ = self._flat("action", mean, 1)
         if self.pending_action is not None:
             # Chosen before planning (the reference's Dyna-MLAC): the noise was drawn then, and
