@@ -9,6 +9,8 @@ import time
 
 import torch
 
+from dynamlac_torch.experiments.files import atomic_write_text
+
 
 def machine() -> str:
     cpu = platform.processor() or platform.machine()
@@ -65,9 +67,7 @@ def print_table(title: str, header: list[str], rows: list[list], out: str | None
 
 def write_atomic(path: str, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file and a rename (never half a file)."""
-    with open(path + ".tmp", "w") as f:
-        f.write(text)
-    os.replace(path + ".tmp", path)
+    atomic_write_text(path, text)
 
 
 def parse_versions(specs: list[str]) -> list[tuple[str, str]]:

@@ -6,8 +6,9 @@ runs it next to the eager function in the same run, on the same inputs:
 * the whole Dyna planning update (``DynaPlanner.step``) for Dyna-SAC and Dyna-MLAC on full
   memories: two planners built identically, one stepped eagerly and one through the compiled
   step for ``--updates`` updates, then every memory buffer and the rollout state compared;
-* the process model's trust diagnostics (``LLR._diagnostics``, the largest block of small ops
-  of a planning update that has no search or host read in it), on one planning update's fit;
+* the process model's trust diagnostics (:func:`~dynamlac_torch.llr_ops.fit_diagnostics`, the
+  largest block of small ops of a planning update that has no search or host read in it), on
+  one planning update's fit;
 * the plant's RK4 control period (:func:`~dynamlac_torch.envs.rk4_step`, 10 sub-steps, ≈ 500
   pointwise ops — the real step's largest part that is not the learner).
 
@@ -84,27 +85,32 @@ def planning_row(algo: str, B: int, updates: int, backend: str) -> list:
 def diagnostics_row(B: int, updates: int, backend: str) -> list:
     from planning import planner_for
 
-    from dynamlac_torch.llr import LLR, _gather_rows
+    from dynamlac_torch import llr_ops as ops
 
     planner = planner_for("dyna_mlac", list(range(B)))
     m = planner.learner.model.llr
     x = torch.cat([planner.state, torch.zeros(B, 1, dtype=m.dtype)], dim=-1)[:, None]
     with torch.no_grad():
-        dist, idx, valid, k_eff = m._search(x)
-        w = m._weights(dist, valid)
-        beta, a, b = m._fit(_gather_rows(m.inputs, idx), _gather_rows(m.outputs, idx), w)
-    args = (m, a, b, w, beta, dist, valid, k_eff)
-    fn = torch.compile(LLR._diagnostics, dynamic=False, backend=backend)
+        # The memories are full: every row answers (count None), every weight is Gaussian.
+        assert bool((m.count >= m.capacity).all()), "planner_for fills the memories"
+        dist, idx, _, _ = ops.knn(x, m.inputs, m.k)
+        valid = torch.ones_like(dist, dtype=torch.bool)
+        k_eff = torch.full((B,), m.k, dtype=torch.int64)
+        w = ops.gaussian_weights(dist, valid, m.bandwidth_offset)
+        xk, yk = ops.gather_rows(m.inputs, idx), ops.gather_rows(m.outputs, idx)
+        beta, a, b = ops.ridge_fit(xk, yk, w, m.ridge)
+    args = (a, b, w, beta, dist, valid, k_eff, m.ridge)
+    fn = torch.compile(ops.fit_diagnostics, dynamic=False, backend=backend)
     res = {}
 
     def eager():
-        res["eager"] = LLR._diagnostics(*args)
+        res["eager"] = ops.fit_diagnostics(*args)
 
     def compiled():
         res["compiled"] = fn(*args)
 
     return compiled_row(
-        "model trust diagnostics (LLR._diagnostics), µs per batch",
+        "model trust diagnostics (llr_ops.fit_diagnostics), µs per batch",
         1,
         eager,
         compiled,

@@ -72,7 +72,7 @@ def loop_us(algo: str, B: int, loop_size: int = 4) -> float:
 
 def floor_us(algo: str, B: int) -> float:
     """cdist + topk of the actor (1 point), critic (2 points) and model (1 point) searches and
-    the lstsq fits of one planning update (SPEC.md §5.2 shapes, Table I k), nothing else."""
+    the lstsq fits of one planning update (spec §5.2 shapes, Table I k), nothing else."""
     from dynamlac_torch.params import get_preset
 
     lp = get_preset(algo).learner

@@ -5,6 +5,14 @@ Actor-Critic Reinforcement Learning*. Many independent learners are one batch: e
 ``[B, N, d]`` tensor and every update acts on all B learners at once.
 """
 
+import os as _os
+
+# MKL's strict conditional numerical reproducibility, so that a learner's curve does not depend
+# on its batch position (see numerics.py). MKL reads this once, when it initialises (importing
+# tensordict does that), so it is requested here, before anything below imports it; a value
+# the user set wins.
+_os.environ.setdefault("MKL_CBWR", "AUTO,STRICT")
+
 from .approximators import Actor, Critic, ProcessModel
 from .envs import LearnedModelEnv, PendulumSwingUpEnv
 from .learner import ActorCriticLearner
@@ -19,9 +27,9 @@ from .params import (
     PlannerParams,
     get_preset,
 )
-from .planning import DynaPlanner
+from .planning import DynaPlanner, EpisodeTracker
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = [
     "DYNA_MLAC",
@@ -34,6 +42,7 @@ __all__ = [
     "AlgorithmPreset",
     "Critic",
     "DynaPlanner",
+    "EpisodeTracker",
     "LLRQuery",
     "LearnedModelEnv",
     "LearnerParams",

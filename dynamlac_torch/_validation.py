@@ -82,7 +82,7 @@ def check_tensor(
         raise TypeError(f"{name} must have dtype {dtype}, got {x.dtype}")
     if shape is not None:
         ok = x.dim() == len(shape) and all(
-            want is None or got == want for got, want in zip(x.shape, shape, strict=False)
+            want is None or got == want for got, want in zip(x.shape, shape, strict=True)
         )
         if not ok:
             want = "[" + ", ".join("*" if s is None else str(s) for s in shape) + "]"

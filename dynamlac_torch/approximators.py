@@ -1,6 +1,6 @@
-"""Actor, Critic and ProcessModel: thin wrappers over :class:`~dynamlac_torch.llr.LLR` (SPEC.md §6).
+"""Actor, Critic and ProcessModel: thin wrappers over :class:`~dynamlac_torch.llr.LLR` (spec §6).
 
-All states here are the learner's normalised states s_n = s / state_scale (SPEC.md §4): for the
+All states here are the learner's normalised states s_n = s / state_scale (spec §4): for the
 pendulum s_n = (θ/(π/10), θ̇/π), so the angle lies in [−10, 10) and the hanging seam is at ±10.
 Actions are volts and are never normalised.
 
@@ -15,14 +15,52 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from .llr import LLR, LLRQuery, _scatter_rows
+from .llr import LLR, LLRQuery
+from .llr_ops import scatter_rows
 from .params import LearnerParams
 
 __all__ = ["Actor", "Critic", "ModelPrediction", "ProcessModel"]
 
 
+def memory_for(
+    params: LearnerParams,
+    batch_size: int,
+    capacity: int,
+    in_dim: int,
+    out_dim: int,
+    k: int,
+    *,
+    weighting: str = "uniform",
+    exact: bool = False,
+    dtype: torch.dtype = torch.float64,
+    device: torch.device | str | None = None,
+) -> LLR:
+    """The LLR memory of one approximator with the learner-wide settings of ``params`` (ridge,
+    smoothing, answer threshold; for Gaussian weights the bandwidth offset; unless ``exact``,
+    the neighbour search)."""
+    extra = {}
+    if not exact:
+        extra.update(search=params.search, tree_rebuild_every=params.tree_rebuild_every)
+    if weighting == "gaussian":
+        extra.update(bandwidth_offset=params.model_bandwidth_offset)
+    return LLR(
+        batch_size,
+        capacity,
+        in_dim,
+        out_dim,
+        k,
+        ridge=params.ridge,
+        weighting=weighting,
+        smoothing=params.smoothing,
+        min_samples_factor=params.min_samples_factor,
+        dtype=dtype,
+        device=device,
+        **extra,
+    )
+
+
 class Actor(nn.Module):
-    """Policy mean π(s) = clamp(LLR(s_n), ±u_max) over B learners (SPEC.md §6.1).
+    """Policy mean π(s) = clamp(LLR(s_n), ±u_max) over B learners (spec §6.1).
 
     Args:
         batch_size: B.
@@ -46,20 +84,10 @@ class Actor(nn.Module):
         super().__init__()
         self.u_max = float(u_max)
         self.insert_rule = params.actor_insert
-        self.llr = LLR(
-            batch_size,
-            params.actor_memory,
-            state_dim,
-            action_dim,
-            params.actor_k,
-            ridge=params.ridge,
-            smoothing=params.smoothing,
-            min_samples_factor=params.min_samples_factor,
-            search=params.search,
-            tree_rebuild_every=params.tree_rebuild_every,
-            dtype=dtype,
-            device=device,
-        )
+        self.llr = memory_for(
+            params, batch_size, params.actor_memory, state_dim, action_dim, params.actor_k,
+            dtype=dtype, device=device,
+        )  # fmt: skip
 
     def query(self, s_n: torch.Tensor) -> tuple[torch.Tensor, LLRQuery]:
         """π(s) [B, 1] V (clamped) and the memory's answer at s_n [B, n] (its neighbours)."""
@@ -84,7 +112,7 @@ class Actor(nn.Module):
         query: LLRQuery | None = None,
         mask: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """The one actor write (SPEC.md §6.1): insert at s_n, then shift by Δ, clamped to ±u_max.
+        """The one actor write (spec §6.1): insert at s_n, then shift by Δ, clamped to ±u_max.
 
         ``"executed"`` (default, reference): store clamp(a) and add Δ to K_s ∪ {pos};
         ``"paper"`` (§II-D): store clamp(π(s) + Δ) and add Δ to K_s only.
@@ -119,7 +147,7 @@ class Actor(nn.Module):
 
 
 class Critic(nn.Module):
-    """State value V(s) = LLR(s_n), never clamped on query, with eligibility traces (SPEC.md §6.2).
+    """State value V(s) = LLR(s_n), never clamped on query, with eligibility traces (spec §6.2).
 
     Buffers: ``traces`` [B, N] (one per memory slot). Output bounds apply on updates only.
     """
@@ -137,20 +165,10 @@ class Critic(nn.Module):
     ) -> None:
         super().__init__()
         self.low, self.high = (float(b) for b in params.critic_bounds)
-        self.llr = LLR(
-            batch_size,
-            params.critic_memory,
-            state_dim,
-            1,
-            params.critic_k,
-            ridge=params.ridge,
-            smoothing=params.smoothing,
-            min_samples_factor=params.min_samples_factor,
-            search=params.search,
-            tree_rebuild_every=params.tree_rebuild_every,
-            dtype=dtype,
-            device=device,
-        )
+        self.llr = memory_for(
+            params, batch_size, params.critic_memory, state_dim, 1, params.critic_k,
+            dtype=dtype, device=device,
+        )  # fmt: skip
         self.register_buffer(
             "traces", torch.zeros(batch_size, params.critic_memory, dtype=dtype, device=device)
         )
@@ -174,7 +192,7 @@ class Critic(nn.Module):
     def set_traces(self, idx: torch.Tensor, valid: torch.Tensor | None) -> None:
         """Replacing traces: e_j ← 1 on rows ``idx`` [B, m] where ``valid`` [B, m] (None: all)."""
         ones = torch.ones(*idx.shape, 1, dtype=self.traces.dtype, device=idx.device)
-        _scatter_rows(self.traces.unsqueeze(-1), idx, valid, ones)
+        scatter_rows(self.traces.unsqueeze(-1), idx, valid, ones)
 
 
 @dataclass
@@ -198,7 +216,7 @@ class ModelPrediction:
 
 
 class ProcessModel(nn.Module):
-    """Learned plant f̂(s_n, u) = ŝ'_n: a Gaussian-weighted LLR with seam handling (SPEC.md §6.3).
+    """Learned plant f̂(s_n, u) = ŝ'_n: a Gaussian-weighted LLR with seam handling (spec §6.3).
 
     The memory's input is (s_n, u) (n+1 dims), its output the absolute next state (n dims). The
     angle (component ``angle_index``) is periodic: transitions across the seam are stored
@@ -224,20 +242,11 @@ class ProcessModel(nn.Module):
         self.half = params.angle_period / 2
         self.cross_limit = params.cross_limit
         self.margin = params.seam_margin
-        self.llr = LLR(
-            batch_size,
-            params.model_memory,
-            state_dim + action_dim,
-            state_dim,
-            params.model_k,
-            ridge=params.ridge,
-            weighting="gaussian",
-            smoothing=params.smoothing,
-            bandwidth_offset=params.model_bandwidth_offset,
-            min_samples_factor=params.min_samples_factor,
-            dtype=dtype,
-            device=device,
-        )
+        # LWR, always exact search (the reference rebuilt the model's tree on every insert).
+        self.llr = memory_for(
+            params, batch_size, params.model_memory, state_dim + action_dim, state_dim,
+            params.model_k, weighting="gaussian", exact=True, dtype=dtype, device=device,
+        )  # fmt: skip
         e = torch.zeros(state_dim, dtype=dtype, device=device)
         if angle_index is not None:
             e[angle_index] = 1.0
@@ -267,7 +276,7 @@ class ProcessModel(nn.Module):
         s_next_n: torch.Tensor,
         mask: torch.Tensor | None = None,
     ) -> None:
-        """Store one real transition per learner with periodic padding (SPEC.md §6.3).
+        """Store one real transition per learner with periodic padding (spec §6.3).
 
         1–4 insertions per learner: the primary (or, across the seam, two unwrapped primaries),
         each followed by its duplicate one period away when its input angle is within τ of the

@@ -16,6 +16,8 @@ import sys
 
 import torch
 
+from .numerics import set_reproducible_numerics
+
 ALGOS = ("sac", "mlac", "dyna-sac", "dyna-mlac", "standard-ac")
 
 
@@ -164,7 +166,7 @@ def _demo(args: argparse.Namespace) -> int:
     td = env.rollout(env.max_steps, policy=lambda td: td.set("action", volts.clone()))
     returns = td["next", "reward"].sum(dim=(1, 2))
     print(f"{'constant voltage [V]':>22} | {'return over 100 steps':>22}")
-    for u, r in zip(volts[:, 0].tolist(), returns.tolist(), strict=False):
+    for u, r in zip(volts[:, 0].tolist(), returns.tolist(), strict=True):
         print(f"{u:22.2f} | {r:22.1f}")
     return 0
 
@@ -287,7 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    torch.set_num_threads(1)
+    set_reproducible_numerics()
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

@@ -14,6 +14,11 @@ group                  node                                   builds
 ``hook``               ``dyna_planning``                      a :class:`PlannerParams`
 =====================  =====================================  ==========================
 
+Every parameter is reachable: ``trainer.learner`` holds all :class:`LearnerParams` fields and
+``trainer.dyna`` all :class:`PlannerParams` fields, generated from the dataclasses with their
+defaults (:func:`params_node`), so ``trainer.learner.critic_k=15`` or
+``trainer.dyna.planning_steps=128`` (P has this one name) work from the command line.
+
 TorchRL's ``trainer: sac`` is *Soft* Actor-Critic; this package's standard actor-critic is
 ``standard_ac``. Each trainer node's ``_target_`` is :func:`make_llr_trainer`, a factory that
 builds the learners, their policy and the collector once, so the memories are shared objects.
@@ -22,7 +27,8 @@ The env node sets the batch: ``trainer.env.num_envs`` is the number of learners 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, make_dataclass
 from typing import Any
 
 import torch
@@ -35,13 +41,24 @@ from torchrl.trainers.algorithms.configs.modules import NetworkConfig
 from torchrl.trainers.algorithms.configs.trainers import TrainerConfig
 
 from .envs import PendulumSwingUpEnv
-from .params import AlgorithmPreset, LearnerParams, PlannerParams
+from .params import (
+    DYNA_MLAC,
+    DYNA_SAC,
+    MLAC,
+    SAC,
+    AlgorithmPreset,
+    LearnerParams,
+    PlannerParams,
+    get_preset,
+)
 from .trainers import LLRActorCriticTrainer
 from .trainers.trainer import trainer_for_preset
 
 __all__ = [
-    "DynaPlanningHookConfig",
     "LLRActorCriticTrainerConfig",
+    "LearnerParamsConfig",
+    "PlannerParamsConfig",
+    "params_node",
     "LLRConfig",
     "LLRSpec",
     "PendulumSwingUpEnvConfig",
@@ -87,60 +104,59 @@ class LLRConfig(NetworkConfig):
         super().__post_init__()
 
 
-@dataclass
-class DynaPlanningHookConfig(HookConfig):
-    """Dyna planning: ``planning_steps`` updates per control step and the trust test."""
+_TYPES = {"int": int, "float": float, "str": str, "bool": bool}
 
-    planning_steps: int = 64
-    rollout_max_steps: int = 100
-    trust_var_fraction: float = 0.01
-    trust_mean_distance_limit: float = 0.65
-    planning_reward_on_next_state: bool = False
-    sim_actor_lr: Any = None
-    sim_critic_lr: Any = None
-    _target_: str = "dynamlac_torch.params.PlannerParams"
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
+def params_node(cls: type, name: str, base: type = object) -> type:
+    """A Hydra structured-config class generated from a parameter dataclass of
+    :mod:`dynamlac_torch.params`: one field per parameter with the dataclass's own default
+    (the single source of truth), and ``_target_`` the dataclass, which validates every value on
+    instantiation. Fields whose type OmegaConf cannot express (tuples, ``float | None``) are
+    ``Any``."""
+    spec = []
+    for f in fields(cls):
+        kind = _TYPES.get(f.type if isinstance(f.type, str) else getattr(f.type, "__name__", ""))
+        default = f.default
+        if isinstance(default, tuple):
+            spec.append((f.name, Any, field(default_factory=lambda d=default: list(d))))
+        else:
+            spec.append((f.name, kind or Any, field(default=default)))
+    spec.append(("_target_", str, field(default=f"{cls.__module__}.{cls.__qualname__}")))
+    return make_dataclass(name, spec, bases=(base,))
+
+
+#: ``trainer.learner``: every :class:`LearnerParams` field (e.g. ``trainer.learner.critic_k=15``).
+LearnerParamsConfig = params_node(LearnerParams, "LearnerParamsConfig")
+#: ``trainer.dyna`` and the ``hook: dyna_planning`` node: every :class:`PlannerParams` field;
+#: P is ``planning_steps`` (e.g. ``trainer.dyna.planning_steps=128``).
+PlannerParamsConfig = params_node(PlannerParams, "PlannerParamsConfig", HookConfig)
+#: The name this node had before 0.2.
+DynaPlanningHookConfig = PlannerParamsConfig
+
+
+def _node(config_cls: type, params) -> Any:
+    """``config_cls`` holding the values of the parameter dataclass instance ``params``."""
+    values = {}
+    for f in fields(params):
+        v = getattr(params, f.name)
+        values[f.name] = list(v) if isinstance(v, tuple) else v
+    return config_cls(**values)
 
 
 @dataclass
 class LLRActorCriticTrainerConfig(TrainerConfig):
-    """One of the paper's four algorithms as a torchrl Trainer (defaults: Table I, SAC)."""
+    """One of the paper's four algorithms as a torchrl Trainer (defaults: Table I, SAC).
+
+    ``learner`` and ``dyna`` hold every field of :class:`LearnerParams` and
+    :class:`PlannerParams` with their defaults from :mod:`dynamlac_torch.params`.
+    """
 
     env: Any = MISSING
     rule: str = "sac"
     episodes: int = 100
     seed0: int = 0
-    actor: Any = field(
-        default_factory=lambda: {
-            "_target_": "dynamlac_torch.configs.LLRSpec",
-            "capacity": 2000,
-            "k": 10,
-        }
-    )
-    critic: Any = field(
-        default_factory=lambda: {
-            "_target_": "dynamlac_torch.configs.LLRSpec",
-            "capacity": 2000,
-            "k": 20,
-        }
-    )
-    model: Any = field(
-        default_factory=lambda: {
-            "_target_": "dynamlac_torch.configs.LLRSpec",
-            "capacity": 100,
-            "k": 10,
-        }
-    )
-    actor_lr: float = 0.03
-    critic_lr: float = 0.2
-    gamma: float = 0.97
-    lambda_: float = 0.65
-    sigma: float = 1.0
-    mlac_variant: str = "costa"
+    learner: Any = field(default_factory=lambda: _node(LearnerParamsConfig, SAC.learner))
     dyna: Any = None
-    updates_per_step: Any = None
     dtype: Any = None
     logger: Any = None
     progress_bar: bool = False
@@ -151,63 +167,45 @@ class LLRActorCriticTrainerConfig(TrainerConfig):
         super().__post_init__()
 
 
+def _as_params(cls: type, value, name: str):
+    if value is None or isinstance(value, cls):
+        return value
+    if isinstance(value, Mapping):
+        value = {k: v for k, v in value.items() if k != "_target_"}
+        for k, v in value.items():
+            if isinstance(v, list):
+                value[k] = tuple(v)
+        return cls(**value)
+    raise TypeError(f"{name} must be a {cls.__name__} or a mapping, got {type(value).__name__}")
+
+
 def make_llr_trainer(
     env: PendulumSwingUpEnv,
     *,
     rule: str = "sac",
     episodes: int = 100,
     seed0: int = 0,
-    actor: LLRSpec | None = None,
-    critic: LLRSpec | None = None,
-    model: LLRSpec | None = None,
-    actor_lr: float = 0.03,
-    critic_lr: float = 0.2,
-    gamma: float = 0.97,
-    lambda_: float = 0.65,
-    sigma: float = 1.0,
-    mlac_variant: str = "costa",
-    dyna: PlannerParams | None = None,
-    updates_per_step: int | None = None,
+    learner: LearnerParams | Mapping | None = None,
+    dyna: PlannerParams | Mapping | None = None,
     dtype: str | None = None,
     logger=None,
     progress_bar: bool = False,
     log_interval: int = 100,
 ) -> LLRActorCriticTrainer:
     """Factory behind the trainer nodes: B = ``env.batch_size[0]`` learners with seeds
-    ``seed0 .. seed0 + B − 1``, a planner when ``dyna`` is given (``updates_per_step``
-    overrides its P). The learners' memories take the env's dtype (``env.dtype=float32``);
-    ``dtype``, when given, must name the same one."""
+    ``seed0 .. seed0 + B − 1`` and ``learner`` parameters (default: Table I for ``rule``), and
+    a planner when ``dyna`` is given. The learners' memories take the env's dtype
+    (``env.dtype=float32``); ``dtype``, when given, must name the same one."""
     if not isinstance(env, PendulumSwingUpEnv):
         raise TypeError(f"env must be a PendulumSwingUpEnv, got {type(env).__name__}")
     if dtype is not None and getattr(torch, str(dtype), None) != env.dtype:
         raise ValueError(
             f"trainer.dtype={dtype!r} must equal the env's dtype ({env.dtype}); set env.dtype"
         )
-    actor = actor or LLRSpec(2000, 10)
-    critic = critic or LLRSpec(2000, 20)
-    model = model or LLRSpec(100, 10)
-    params = LearnerParams(
-        actor_memory=actor.capacity,
-        actor_k=actor.k,
-        critic_memory=critic.capacity,
-        critic_k=critic.k,
-        model_memory=model.capacity,
-        model_k=model.k,
-        actor_lr=actor_lr,
-        critic_lr=critic_lr,
-        gamma=gamma,
-        lambda_=lambda_,
-        sigma=sigma,
-        mlac_variant=mlac_variant,
-    )
-    if dyna is None and updates_per_step is not None:
-        raise ValueError("updates_per_step applies to the Dyna trainers only")
-    if dyna is not None:
-        if not isinstance(dyna, PlannerParams):
-            dyna = PlannerParams(**dict(dyna))
-        if updates_per_step is not None:
-            dyna = replace(dyna, planning_steps=int(updates_per_step))
-    preset = AlgorithmPreset(("dyna_" if dyna else "") + rule, rule, params, dyna)
+    base = get_preset(rule)
+    params = _as_params(LearnerParams, learner, "learner") or base.learner
+    dyna = _as_params(PlannerParams, dyna, "dyna")
+    preset = AlgorithmPreset(("dyna_" if dyna else "") + base.name, base.rule, params, dyna)
     B = env.batch_size[0]
     return trainer_for_preset(
         preset,
@@ -223,22 +221,22 @@ def make_llr_trainer(
 def register_configs(cs: ConfigStore | None = None) -> None:
     """Store this package's nodes in torchrl's groups (done once at import)."""
     cs = cs or ConfigStore.instance()
-    base = LLRActorCriticTrainerConfig
-    dyna = DynaPlanningHookConfig()
-    cs.store(group="trainer", name="standard_ac", node=base(rule="sac", critic_lr=0.2))
-    cs.store(group="trainer", name="mlac", node=base(rule="mlac", critic_lr=0.3))
-    cs.store(
-        group="trainer",
-        name="dyna_standard_ac",
-        node=base(rule="sac", critic_lr=0.2, dyna=replace(dyna)),
-    )
-    cs.store(
-        group="trainer", name="dyna_mlac", node=base(rule="mlac", critic_lr=0.3, dyna=replace(dyna))
-    )
+    for name, preset in (
+        ("standard_ac", SAC),
+        ("mlac", MLAC),
+        ("dyna_standard_ac", DYNA_SAC),
+        ("dyna_mlac", DYNA_MLAC),
+    ):
+        node = LLRActorCriticTrainerConfig(
+            rule=preset.rule,
+            learner=_node(LearnerParamsConfig, preset.learner),
+            dyna=None if preset.planner is None else _node(PlannerParamsConfig, preset.planner),
+        )
+        cs.store(group="trainer", name=name, node=node)
     cs.store(group="env", name="pendulum_swingup", node=PendulumSwingUpEnvConfig())
     cs.store(group="env", name="pendulum_swingup_hard", node=PendulumSwingUpEnvConfig(u_max=1.5))
     cs.store(group="network", name="llr", node=LLRConfig)
-    cs.store(group="hook", name="dyna_planning", node=DynaPlanningHookConfig)
+    cs.store(group="hook", name="dyna_planning", node=PlannerParamsConfig)
 
 
 register_configs()

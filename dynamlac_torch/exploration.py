@@ -1,4 +1,4 @@
-"""Exploration as a torchrl module: the learners' Gaussian action noise (SPEC.md §6.4).
+"""Exploration as a torchrl module: the learners' Gaussian action noise (spec §6.4).
 
 torchrl's convention is a greedy actor followed by an exploration module that adds noise only
 under ``ExplorationType.RANDOM`` (or outside any exploration context), as

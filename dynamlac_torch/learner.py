@@ -1,4 +1,4 @@
-"""ActorCriticLearner: actor, critic and (optionally) process model for B learners (SPEC.md §8).
+"""ActorCriticLearner: actor, critic and (optionally) process model for B learners (spec §8).
 
 One class serves the four algorithms: ``rule`` picks the actor rule (``"sac"`` or ``"mlac"``);
 ``use_model`` (implied by MLAC, required by Dyna) keeps a process model that every real
@@ -28,14 +28,16 @@ from torchrl.data import Bounded, Composite, Unbounded
 from ._validation import check_choice, check_int, check_positive, check_tensor
 from .approximators import Actor, Critic, ProcessModel
 from .exploration import LLRGaussianExploration
+from .llr import LLRQuery
 from .noise import ACT_STREAM, NoiseStream
-from .params import RULES, LearnerParams
+from .params import ACTOR_RULES, LearnerParams
 from .rules import (
-    critic_td_update,
-    critic_values,
-    mlac_actor_update,
+    MLACGradient,
+    MLACSettings,
+    StepSizes,
+    UpdateResult,
+    actor_critic_update,
     mlac_gradient,
-    sac_actor_update,
 )
 
 __all__ = ["ActorCriticLearner"]
@@ -72,7 +74,7 @@ class ActorCriticLearner(nn.Module):
     ) -> None:
         super().__init__()
         self.num_learners = check_int("num_learners", num_learners, 1)
-        self.rule = check_choice("rule", rule, RULES)
+        self.rule = check_choice("rule", rule, ACTOR_RULES)
         self.params = params if params is not None else LearnerParams()
         if not isinstance(self.params, LearnerParams):
             raise TypeError(f"params must be a LearnerParams, got {type(self.params).__name__}")
@@ -110,15 +112,6 @@ class ActorCriticLearner(nn.Module):
             persistent=False,
         )
         self.act_noise = NoiseStream(seeds, ACT_STREAM, dtype=dtype, device=device)
-        # Episode bookkeeping: control step within the episode and the episode's first state.
-        self.register_buffer("episode_step", torch.zeros(B, dtype=torch.int64, device=device))
-        self.register_buffer(
-            "episode_start_state", torch.zeros(B, state_dim, dtype=dtype, device=device)
-        )
-        #: [B] learners whose last real transition opened an episode (the planner restarts them).
-        self.started_episode = torch.zeros(B, dtype=torch.bool, device=device)
-        #: [B] learners whose last real transition closed an episode with the reference rule.
-        self.skip_planning = torch.zeros(B, dtype=torch.bool, device=device)
         #: ``action_timing="before_planning"``: the next step's (π(s'), ε, s', usable) chosen by
         #: :meth:`update`, before the planner changed the actor; None otherwise.
         self.pending_action: tuple[torch.Tensor, ...] | None = None
@@ -133,8 +126,6 @@ class ActorCriticLearner(nn.Module):
         # the noise streams follow them here.
         super()._apply(fn, recurse)
         dev, dt = self.state_scale.device, self.state_scale.dtype
-        self.started_episode = self.started_episode.to(dev)
-        self.skip_planning = self.skip_planning.to(dev)
         self.act_noise.to(dtype=dt, device=dev)
         if self.pending_action is not None:
             self.pending_action = tuple(
@@ -144,7 +135,7 @@ class ActorCriticLearner(nn.Module):
 
     # -- acting ---------------------------------------------------------------------------------
     def normalize(self, s: torch.Tensor) -> torch.Tensor:
-        """s_n = s / state_scale (SPEC.md §4)."""
+        """s_n = s / state_scale (spec §4)."""
         return s / self.state_scale
 
     def denormalize(self, s_n: torch.Tensor) -> torch.Tensor:
@@ -180,7 +171,7 @@ class ActorCriticLearner(nn.Module):
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Exploring action for every learner (SPEC.md §6.4).
+        """Exploring action for every learner (spec §6.4).
 
         Args:
             obs: ``[*batch, n]`` observation in physical units (B elements in ``batch``).
@@ -269,7 +260,7 @@ class ActorCriticLearner(nn.Module):
         next_obs: torch.Tensor,
         done: torch.Tensor,
     ) -> dict[str, torch.Tensor]:
-        """The real per-step update of SPEC.md §8 for every learner.
+        """The real per-step update of spec §8 for every learner.
 
         Args:
             obs: [B, n] s_t, physical units.
@@ -293,72 +284,62 @@ class ActorCriticLearner(nn.Module):
         p = self.params
         s, s2 = self.normalize(obs), self.normalize(next_obs)
         s2_real = s2
-        self.started_episode = self.episode_step == 0
-        self.episode_start_state = torch.where(
-            self.started_episode[:, None], s, self.episode_start_state
-        )
         ref_end = done & p.reference_episode_end
         if p.reference_episode_end:
-            # Reference (SPEC.md §10): the last update used s' = s and no planning followed.
+            # Reference (spec §10): the last update used s' = s (and no planning followed:
+            # the planner's caller skips it, see EpisodeTracker).
             s2 = torch.where(ref_end[:, None], s, s2)
-        self.skip_planning = ref_end
         _, actor_q = self.actor.query(s)
-
-        def critic_step(query, v_next):  # the traced real TD update at s (SPEC.md §7.1)
-            return critic_td_update(
-                self.critic,
-                s,
-                reward,
-                v_next,
-                alpha=p.critic_lr,
-                gamma=p.gamma,
-                lambda_=p.lambda_,
-                query=query,
-            )
-
-        if self.rule == "sac":
-            delta = critic_step(*critic_values(self.critic, s, s2))
-            step = sac_actor_update(self.actor, s, action, noise, delta, p.actor_lr, query=actor_q)
-            if self.model is not None:
-                # Dyna-SAC: the reference wrote nothing for its fake last transition.
-                self.model.write(s, action, s2, mask=~ref_end)
-        else:
+        sizes = StepSizes(p.actor_lr, p.critic_lr, p.gamma, p.lambda_)  # traced (λ) TD update
+        gradient = None
+        if self.rule == "mlac":
             # Model queried before this transition is written, the critic at ŝ' before this
             # step's critic update; one kNN call answers the critic at ŝ', s and s'.
-            grad = mlac_gradient(
-                self.model, self.critic, s, action, extra_critic_queries=torch.stack([s, s2], dim=1)
-            )
-            step = self.mlac_actor_step(s, action, p.actor_lr, p.gamma, grad, actor_q)
-            self.model.write(s, action, s2)
-            delta = critic_step(grad.critic_query.select(1), grad.critic_query.value[:, 2])
+            gradient = mlac_gradient(self.model, self.critic, s, action, td=True, next_state=s2)
+        out = self.apply_update(s, action, noise, reward, s2, sizes, actor_q, gradient)
+        if self.model is not None:
+            # Dyna-SAC: the reference wrote nothing for its fake last transition (for MLAC
+            # the reference's model did learn s' = s there).
+            self.model.write(s, action, s2, mask=~ref_end if self.rule == "sac" else None)
         # Episode end: the next transition opens a new episode with fresh traces.
         self.critic.reset_traces(done)
-        self.episode_step = torch.where(
-            done, torch.zeros_like(self.episode_step), self.episode_step + 1
-        )
         if p.action_timing == "before_planning":
             # One draw per real step as always, only earlier; after an episode's last step the
             # next state is a reset one, so there only the noise is kept.
             eps = p.sigma * self.act_noise.next()[:, None]
             self.pending_action = (self.actor(s2_real), eps, next_obs.clone(), ~done)
-        return {"td_error": delta, "actor_step": step}
+        return {"td_error": out.td_error, "actor_step": out.actor_step}
 
-    def mlac_actor_step(self, s_n, a, alpha, gamma, gradient, query, mask=None) -> torch.Tensor:
-        """:func:`~dynamlac_torch.rules.mlac_actor_update` with this learner's variant settings
-        (shared by the real step and the planner's simulated step); returns Δ [B, 1]."""
+    def apply_update(
+        self,
+        s_n: torch.Tensor,
+        a: torch.Tensor,
+        eps: torch.Tensor,
+        r: torch.Tensor,
+        s_next_n: torch.Tensor,
+        sizes: StepSizes,
+        actor_query: LLRQuery | None = None,
+        gradient: MLACGradient | None = None,
+        mask: torch.Tensor | None = None,
+    ) -> UpdateResult:
+        """:func:`~dynamlac_torch.rules.actor_critic_update` on this learner's memories with its
+        rule and MLAC variant: the one update shared by the real step (:meth:`update`) and every
+        planning iteration (:class:`~dynamlac_torch.planning.DynaPlanner`). Normalised states."""
         p = self.params
-        return mlac_actor_update(
+        return actor_critic_update(
+            self.rule,
             self.actor,
-            self.model,
             self.critic,
+            self.model,
             s_n,
             a,
-            alpha,
-            variant=p.mlac_variant,
-            gamma=gamma,
-            saturation=p.grondman_saturation,
+            eps,
+            r,
+            s_next_n,
+            sizes,
+            mlac=MLACSettings(p.mlac_variant, p.grondman_saturation),
+            actor_query=actor_query,
             gradient=gradient,
-            query=query,
             mask=mask,
         )
 
@@ -366,19 +347,24 @@ class ActorCriticLearner(nn.Module):
     def get_extra_state(self) -> dict:
         return {
             "act_noise": self.act_noise.state_dict(),
-            "started_episode": self.started_episode.clone(),
-            "skip_planning": self.skip_planning.clone(),
             "pending_action": None
             if self.pending_action is None
             else tuple(t.clone() for t in self.pending_action),
         }
 
     def set_extra_state(self, state: dict) -> None:
+        # (``started_episode``/``skip_planning`` of versions before 0.2 belong to the planner's
+        # caller now, see EpisodeTracker; they are ignored.)
         self.act_noise.load_state_dict(state["act_noise"])
-        self.started_episode = state["started_episode"].clone()
-        self.skip_planning = state["skip_planning"].clone()
         pending = state.get("pending_action")  # absent in checkpoints of older versions
         self.pending_action = None if pending is None else tuple(t.clone() for t in pending)
+
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
+        # Versions before 0.2 kept the planner's episode bookkeeping here; their checkpoints
+        # (written at episode ends, where it is reset) load without it.
+        for key in ("episode_step", "episode_start_state"):
+            state_dict.pop(prefix + key, None)
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
 
 class _Method(nn.Module):

@@ -1,4 +1,4 @@
-"""Locally linear regression (LLR) memory, batched over B independent learners (SPEC.md §5).
+"""Locally linear regression (LLR) memory, batched over B independent learners (spec §5).
 
 Symbols:
     B   learners in the batch          N   capacity (rows per learner)
@@ -10,21 +10,23 @@ A query at q finds the k_eff nearest stored inputs (exact brute force, ``torch.c
 affine model y ≈ [x, 1]·β on them by ridge least squares (``torch.linalg.lstsq`` on the
 augmented system [A; √λ·I]·β = [B; 0], driver ``gels``) and answers ŷ = [q, 1]·β. Only that last
 product uses the live query, so autograd through ``value`` returns exactly the local slopes
-(SPEC.md §5.3). A memory that holds ≤ 4·n samples answers 0.
+(spec §5.3). A memory that holds ≤ 4·n samples answers 0.
 
 Insertion smooths the neighbours' outputs towards the local model, updates the EVENLY relevances
 and, once the memory is full, replaces the most crowded row only if the new sample is less
-crowded (SPEC.md §5.5). All state is in buffers; all writes are in place under ``no_grad``.
+crowded (spec §5.5). All state is in buffers; all writes are in place under ``no_grad``.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
 import torch
 from torch import nn
 
+from . import llr_ops as ops
 from ._validation import check_choice, check_int, check_nonnegative, check_positive, check_tensor
 
 __all__ = ["LLR", "LLRQuery"]
@@ -48,7 +50,7 @@ class LLRQuery:
         valid: [B, ..., k] bool, the k_eff valid neighbours (all False while count ≤ 4·n).
         distances: [B, ..., k] Euclidean distances to the neighbours (+inf where invalid).
         k_eff: [B] int64, min(k, count), 0 while the memory cannot answer.
-        variance: [B, ..., ℓ] residual variance of the fit (SPEC.md §5.4), or None if not asked.
+        variance: [B, ..., ℓ] residual variance of the fit (spec §5.4), or None if not asked.
         mean_distance: [B, ...] mean distance to the valid neighbours, or None if not asked.
         beta: [B, ..., n+1, ℓ] the fitted coefficients (detached).
         dense: every slot of ``valid`` is True (all memories full): writers may skip masks.
@@ -108,7 +110,7 @@ class LLRQuery:
 
 
 class LLR(nn.Module):
-    """A batch of B LLR memories with fixed capacity N (SPEC.md §5).
+    """A batch of B LLR memories with fixed capacity N (spec §5).
 
     Args:
         batch_size: B ≥ 1 independent memories.
@@ -235,7 +237,7 @@ class LLR(nn.Module):
     def query(
         self, x: torch.Tensor, *, diagnostics: bool = False, validate: bool = True
     ) -> LLRQuery:
-        """Predict at ``x`` [B, n] or [B, M, n] (SPEC.md §5.2–§5.4).
+        """Predict at ``x`` [B, n] or [B, M, n] (spec §5.2–§5.4).
 
         Args:
             x: queries in the memory's dtype; may require grad (``value`` is differentiable).
@@ -291,7 +293,7 @@ class LLR(nn.Module):
         neighbours: LLRQuery | None = None,
         validate: bool = True,
     ) -> torch.Tensor:
-        """Insert one sample per learner (SPEC.md §5.5): smoothing, relevance, EVENLY slot.
+        """Insert one sample per learner (spec §5.5): smoothing, relevance, EVENLY slot.
 
         Args:
             x: [B, n] input.
@@ -322,17 +324,25 @@ class LLR(nn.Module):
                 return self._insert_some(mask, x, y)
         elif mask is not None and not bool(mask.any()):
             return torch.full((B,), -1, dtype=torch.int64, device=x.device)
+        return self._insert(x, y, mask, neighbours)
+
+    def _insert(
+        self, x: torch.Tensor, y: torch.Tensor, mask: torch.Tensor | None, neighbours
+    ) -> torch.Tensor:
+        """The insertion itself (spec §5.5 steps 2–5) for the learners in ``mask``: smooth
+        the neighbours, update the relevances, choose the slot, store. Returns the slots [B]."""
+        B = self.batch_size
         if neighbours is None:
             neighbours = _squeeze_query(self._query(x.unsqueeze(1), diagnostics=False))
         idx, dist = neighbours.indices, neighbours.distances
         # None: every slot valid and every learner taking part (full memories, no mask), so the
         # masks below are all True and are skipped — the arithmetic is the same bit for bit.
         valid = neighbours.valid_for(mask)
-        xk = _gather_rows(self.inputs, idx)  # [B, k, n]
+        xk = ops.gather_rows(self.inputs, idx)  # [B, k, n]
         # Pairwise distances inside K: relevances and the Gaussian smoothing bandwidths.
-        dkk = torch.cdist(xk, xk, compute_mode="donot_use_mm_for_euclid_dist")  # [B, k, k]
+        dkk = ops.pairwise_distances(xk, xk)  # [B, k, k]
         self._smooth(x, xk, idx, valid, dkk, neighbours)
-        # EVENLY relevance (SPEC.md §5.5 step 3): mean distance to the members of K.
+        # EVENLY relevance (spec §5.5 step 3): mean distance to the members of K.
         if valid is None:
             denom = float(self.k)
             rel_k = dkk.sum(-1) / denom  # [B, k]
@@ -341,7 +351,7 @@ class LLR(nn.Module):
         else:
             denom = valid.sum(-1).clamp(min=1).to(self.dtype)  # k_eff, at least 1
             rel_k = (dkk * valid[:, None, :]).sum(-1) / denom[:, None]
-            _scatter_rows(self.relevance.unsqueeze(-1), idx, valid, rel_k.unsqueeze(-1))
+            ops.scatter_rows(self.relevance.unsqueeze(-1), idx, valid, rel_k.unsqueeze(-1))
             rel_new = torch.where(valid, dist, torch.zeros_like(dist)).sum(-1) / denom
         # Slot (step 4): append while not full, else evict the lowest-index most crowded row
         # only if the new sample is less crowded than it.
@@ -360,9 +370,9 @@ class LLR(nn.Module):
         # Store (step 5) without host syncs: rejected learners rewrite their own row.
         row = pos.clamp(min=0)[:, None]
         ok = accept[:, None]
-        _scatter_rows(self.inputs, row, ok, x.unsqueeze(1))
-        _scatter_rows(self.outputs, row, ok, y.unsqueeze(1))
-        _scatter_rows(self.relevance.unsqueeze(-1), row, ok, rel_new[:, None, None])
+        ops.scatter_rows(self.inputs, row, ok, x.unsqueeze(1))
+        ops.scatter_rows(self.outputs, row, ok, y.unsqueeze(1))
+        ops.scatter_rows(self.relevance.unsqueeze(-1), row, ok, rel_new[:, None, None])
         if self.search == "reference_tree":
             self._update_tree(accept)
         return pos
@@ -389,8 +399,7 @@ class LLR(nn.Module):
 
     def _subset(self, ids: torch.Tensor) -> LLR:
         """A detached LLR holding copies of the memories ``ids`` [b] (same hyper-parameters)."""
-        sub = LLR.__new__(LLR)
-        sub.__dict__.update(self.__dict__)
+        sub = copy.copy(self)  # shares the settings; buffers and caches are its own below
         sub._buffers = {name: buf[ids] for name, buf in self._buffers.items()}
         sub.batch_size = int(ids.numel())
         sub._ready = False
@@ -409,7 +418,7 @@ class LLR(nn.Module):
         *,
         validate: bool = True,
     ) -> None:
-        """Set update (SPEC.md §5.6): y_p ← clamp(y_p + Δ, low, high) once per distinct p.
+        """Set update (spec §5.6): y_p ← clamp(y_p + Δ, low, high) once per distinct p.
 
         Args:
             indices: [B, m] int64 rows; entries < 0 are ignored.
@@ -428,18 +437,18 @@ class LLR(nn.Module):
             if bool((indices >= self.capacity).any()):
                 raise ValueError(f"indices must lie in [-1, {self.capacity - 1}] (−1 = none)")
             check_tensor("delta", delta, shape=(B, self.out_dim), dtype=self.dtype)
-            _check_bounds(low, high)
+            ops.check_bounds(low, high)
             if valid is not None:
                 check_tensor("valid", valid, shape=tuple(indices.shape), dtype=torch.bool)
         if valid is None:
             valid = indices >= 0
         else:
             valid = valid & (indices >= 0)
-        old = _gather_rows(self.outputs, indices.clamp(min=0))
+        old = ops.gather_rows(self.outputs, indices.clamp(min=0))
         new = (old + delta[:, None, :]).clamp(low, high)
         # A row listed twice gathers the same old value and so writes the same new one: the set
         # semantics come for free, no de-duplication needed.
-        _scatter_rows(self.outputs, indices.clamp(min=0), valid, new)
+        ops.scatter_rows(self.outputs, indices.clamp(min=0), valid, new)
 
     @torch.no_grad()
     def add_rows(self, indices: torch.Tensor, delta: torch.Tensor, low: float, high: float) -> None:
@@ -447,14 +456,14 @@ class LLR(nn.Module):
         validation or masks: what the learners' writes use once every memory is full."""
         if delta.dim() == 1:
             delta = delta[:, None]
-        new = (_gather_rows(self.outputs, indices) + delta[:, None, :]).clamp(low, high)
+        new = (ops.gather_rows(self.outputs, indices) + delta[:, None, :]).clamp(low, high)
         self.outputs.scatter_(1, indices[..., None].expand(-1, -1, self.out_dim), new)
 
     @torch.no_grad()
     def add_all(
         self, delta: torch.Tensor, low: float, high: float, *, validate: bool = True
     ) -> None:
-        """Full-memory update (SPEC.md §5.6): y_i ← clamp(y_i + Δ_i, low, high) for all N rows.
+        """Full-memory update (spec §5.6): y_i ← clamp(y_i + Δ_i, low, high) for all N rows.
 
         Args:
             delta: [B, N] (broadcast over ℓ) or [B, N, ℓ].
@@ -467,7 +476,7 @@ class LLR(nn.Module):
             )
             if delta.shape[-1] not in (1, self.out_dim):
                 raise ValueError(f"delta must have shape [B, N] or [B, N, {self.out_dim}]")
-            _check_bounds(low, high)
+            ops.check_bounds(low, high)
         torch.clamp(self.outputs + delta, low, high, out=self.outputs)
 
     @torch.no_grad()
@@ -535,93 +544,56 @@ class LLR(nn.Module):
         return t
 
     def _search(self, q: torch.Tensor):
-        """kNN over the filled rows. q: [B, M, n] detached → (dist, idx, valid) each [B, M, k]."""
-        if self.search == "reference_tree":
-            return self._search_tree(q)
-        _B, N, k = self.batch_size, self.capacity, self.k
-        d = torch.cdist(q, self.inputs, compute_mode="donot_use_mm_for_euclid_dist")  # [B, M, N]
-        if self._is_ready():
-            dist, idx = d.topk(k, dim=-1, largest=False, sorted=True)
-            return (
-                dist,
-                idx,
-                self._const("valid", q.shape[1], q.device),
-                self._const("k_eff", 0, q.device),
-            )
-        # d and dist are fresh tensors: mask them in place (no copies of [B, M, N]).
-        unfilled = self._arange(N, q.device)[None, :] >= self.count[:, None]  # [B, N]
-        d.masked_fill_(unfilled[:, None, :], math.inf)
-        dist, idx = d.topk(k, dim=-1, largest=False, sorted=True)
-        answers = self.count > self.min_samples
-        k_eff = torch.where(answers, self.count.clamp(max=k), torch.zeros_like(self.count))
-        slots = self._arange(k, q.device)[None, None, :]
-        dist.masked_fill_(slots >= k_eff[:, None, None], math.inf)
-        valid = (slots < k_eff[:, None, None]).expand(-1, q.shape[1], -1)  # [B, M, k]
-        return dist, idx, valid, k_eff
-
-    def _search_tree(self, q: torch.Tensor):
-        """The stale-tree kNN: select among the snapshot's rows by the snapshot's coordinates,
-        then measure the distances [B, M, k] to the *current* rows (SPEC.md §15)."""
-        N, k = self.capacity, self.k
-        d = torch.cdist(q, self.tree_inputs, compute_mode="donot_use_mm_for_euclid_dist")
+        """kNN over the filled rows (:func:`~dynamlac_torch.llr_ops.knn`, or its stale-tree
+        form). q: [B, M, n] detached → (dist, idx, valid [B, M, k], k_eff [B])."""
         ready = self._is_ready()
-        if not ready:
-            unseen = self._arange(N, q.device)[None, :] >= self.tree_count[:, None]  # [B, N]
-            d.masked_fill_(unseen[:, None, :], math.inf)
-        idx = d.topk(k, dim=-1, largest=False, sorted=True).indices
-        xk = _gather_rows(self.inputs, idx)  # current rows [B, M, k, n]
-        dist = torch.cdist(
-            q.unsqueeze(-2), xk, compute_mode="donot_use_mm_for_euclid_dist"
-        ).squeeze(-2)
+        count = None if ready else self.count
+        if count is not None:
+            rows, slots = self._arange(self.capacity, q.device), self._arange(self.k, q.device)
+        else:
+            rows = slots = None
+        if self.search == "reference_tree":
+            dist, idx, valid, k_eff = ops.stale_knn(
+                q,
+                self.inputs,
+                self.tree_inputs,
+                self.k,
+                count,
+                None if ready else self.tree_count,
+                self.min_samples,
+                rows=rows,
+                slots=slots,
+            )
+        else:
+            dist, idx, valid, k_eff = ops.knn(
+                q, self.inputs, self.k, count, self.min_samples, rows=rows, slots=slots
+            )
         if ready:
-            return (
-                dist,
-                idx,
+            valid, k_eff = (
                 self._const("valid", q.shape[1], q.device),
                 self._const("k_eff", 0, q.device),
             )
-        answers = (self.count > self.min_samples) & (self.tree_count > 0)
-        k_eff = torch.where(answers, self.tree_count.clamp(max=k), torch.zeros_like(self.count))
-        slots = self._arange(k, q.device)[None, None, :]
-        dist.masked_fill_(slots >= k_eff[:, None, None], math.inf)
-        valid = (slots < k_eff[:, None, None]).expand(-1, q.shape[1], -1)
         return dist, idx, valid, k_eff
 
     def _weights(self, dist: torch.Tensor, valid: torch.Tensor) -> torch.Tensor | None:
         """Row weights [..., k] from distances [..., k] (0 on invalid slots; None = all 1)."""
         if self.weighting == "uniform":
             return None if self._ready else valid.to(self.dtype)
-        d = torch.where(valid, dist, torch.zeros_like(dist))
-        h = d.max(dim=-1, keepdim=True).values + self.bandwidth_offset
-        return torch.exp(-0.5 * (d / h) ** 2) * valid
+        return ops.gaussian_weights(dist, valid, self.bandwidth_offset)
 
     def _fit(self, xk: torch.Tensor, yk: torch.Tensor, w: torch.Tensor):
-        """Weighted ridge fit. xk [..., k, n], yk [..., k, ℓ], w [..., k] → (β, A_w, B_w)."""
-        lead, k, p = xk.shape[:-2], xk.shape[-2], self.in_dim + 1
-        a = torch.cat([xk, self._fit_const("ones", lead, k, xk.device)], dim=-1)  # [..., k, n+1]
-        b = yk  # [..., k, ℓ]
-        if w is not None:  # None: unit weights on every slot
-            a = a * w[..., None]
-            b = b * w[..., None]
-        a_aug = torch.cat([a, self._fit_const("ridge", lead, p, xk.device)], dim=-2)
-        b_aug = torch.cat([b, self._fit_const("zeros", lead, p, xk.device)], dim=-2)
-        beta = torch.linalg.lstsq(a_aug, b_aug, driver="gels").solution  # [..., n+1, ℓ]
-        return beta, a, b
+        """:func:`~dynamlac_torch.llr_ops.ridge_fit` with this memory's λ and cached blocks."""
+        blocks = self._blocks(xk.shape[:-2], xk.shape[-2], xk.device)
+        return ops.ridge_fit(xk, yk, w, self.ridge, blocks=blocks)
 
-    def _fit_const(self, name: str, lead: tuple, rows: int, device) -> torch.Tensor:
-        """Cached constant blocks of a fit with leading shape ``lead``: the ones column
-        [..., rows, 1], the ridge rows √λ·I [..., n+1, n+1] and their zero targets [..., n+1, ℓ]."""
-        key = (name, tuple(lead), rows, device)
+    def _blocks(self, lead: tuple, rows: int, device) -> tuple:
+        """Cached :func:`~dynamlac_torch.llr_ops.fit_blocks` for leading shape ``lead``."""
+        key = ("blocks", tuple(lead), rows, device)
         t = self._consts.get(key)
         if t is None:
-            p = self.in_dim + 1
-            if name == "ones":
-                t = torch.ones(*lead, rows, 1, dtype=self.dtype, device=device)
-            elif name == "ridge":
-                eye = torch.eye(p, dtype=self.dtype, device=device) * math.sqrt(self.ridge)
-                t = eye.expand(*lead, p, p)
-            else:
-                t = torch.zeros(*lead, p, self.out_dim, dtype=self.dtype, device=device)
+            t = ops.fit_blocks(
+                tuple(lead), rows, self.in_dim, self.out_dim, self.ridge, self.dtype, device
+            )
             if math.prod(lead) <= 4096:  # keep the cache small (grids of queries are not cached)
                 self._consts[key] = t
         return t
@@ -632,55 +604,33 @@ class LLR(nn.Module):
             qd = q.detach()
             dist, idx, valid, k_eff = self._search(qd)
             dense = self._ready  # set by the search: every slot valid
-            xk = _gather_rows(self.inputs, idx)  # [B, M, k, n]
-            yk = _gather_rows(self.outputs, idx)  # [B, M, k, ℓ]
+            xk = ops.gather_rows(self.inputs, idx)  # [B, M, k, n]
+            yk = ops.gather_rows(self.outputs, idx)  # [B, M, k, ℓ]
             w = self._weights(dist, valid)
             beta, a, b = self._fit(xk, yk, w)
             slopes = beta[..., :n, :].transpose(-1, -2)  # [B, M, ℓ, n]
             bias = beta[..., n, :]
-        # Only this product sees the live query: ∂value/∂q = slopes exactly (SPEC.md §5.3).
+        # Only this product sees the live query: ∂value/∂q = slopes exactly (spec §5.3).
         value = (q.unsqueeze(-2) @ beta[..., :n, :]).squeeze(-2) + bias
         variance = mean_distance = None
         if diagnostics:
             with torch.no_grad():
-                variance, mean_distance = self._diagnostics(a, b, w, beta, dist, valid, k_eff)
+                variance, mean_distance = ops.fit_diagnostics(
+                    a, b, w, beta, dist, valid, k_eff, self.ridge
+                )
         return LLRQuery(
             value, slopes, bias, idx, valid, dist, k_eff, variance, mean_distance, beta, dense
         )
 
-    def _diagnostics(self, a, b, w, beta, dist, valid, k_eff):
-        """Residual variance [B, M, ℓ] and mean neighbour distance [B, M] (SPEC.md §5.4)."""
-        resid = a @ beta - b  # [B, M, k, ℓ]
-        rss = (resid**2).sum(-2)
-        w2 = valid.to(self.dtype) if w is None else w**2
-        n_eff = w2.sum(-1)
-        p = self.in_dim + 1
-        gram = a.transpose(-1, -2) @ a + self.ridge * torch.eye(
-            p, dtype=self.dtype, device=a.device
-        )
-        # p_eff = Σ_i w_i²·a_{w,i}ᵀ M⁻¹ a_{w,i}: the weighted hat-matrix trace.
-        minv_at = torch.linalg.solve(gram, a.transpose(-1, -2))  # [B, M, p, k]
-        quad = (a * minv_at.transpose(-1, -2)).sum(-1)  # [B, M, k]
-        p_eff = (w2 * quad).sum(-1)
-        denom = (n_eff - p_eff).unsqueeze(-1)
-        var = rss / denom
-        answers = (k_eff > 0)[:, None, None]
-        ok = answers & (denom > 0) & torch.isfinite(var)
-        var = torch.where(ok, var, torch.full_like(var, math.inf))
-        kf = k_eff.clamp(min=1).to(self.dtype)[:, None]
-        mean_d = torch.where(valid, dist, torch.zeros_like(dist)).sum(-1) / kf
-        mean_d = torch.where(answers[..., 0], mean_d, torch.full_like(mean_d, math.inf))
-        return var, mean_d
-
     def _smooth(self, x, xk, idx, valid, dkk, neighbours: LLRQuery) -> None:
-        """Neighbour smoothing on insertion (SPEC.md §5.5 step 2), in place on ``outputs``.
+        """Neighbour smoothing on insertion (spec §5.5 step 2), in place on ``outputs``.
 
         x [B, n], xk [B, k, n], idx/valid [B, k] (valid None: all valid), dkk [B, k, k]
         pairwise distances in K.
         """
         n = self.in_dim
         vt = neighbours.valid if valid is None else valid
-        xk1 = torch.cat([xk, self._fit_const("ones", xk.shape[:1], self.k, xk.device)], dim=-1)
+        xk1 = torch.cat([xk, self._blocks(xk.shape[:1], self.k, xk.device)[0]], dim=-1)
         if self.smoothing == "simultaneous":
             if self.weighting == "uniform":
                 # All k refits are one fit on K with unit weights, which is exactly the fit of
@@ -691,12 +641,12 @@ class LLR(nn.Module):
                 vv = vt[:, None, :].expand(-1, self.k, -1)
                 w = self._weights(dkk, vv)  # [B, k(j), k(i)]
                 kk = self.k
-                yk = _gather_rows(self.outputs, idx)
+                yk = ops.gather_rows(self.outputs, idx)
                 beta, _, _ = self._fit(
                     xk[:, None].expand(-1, kk, -1, -1), yk[:, None].expand(-1, kk, -1, -1), w
                 )  # [B, k, n+1, ℓ]
                 new = (xk1.unsqueeze(-2) @ beta).squeeze(-2)
-            _scatter_rows(self.outputs, idx, valid, new)
+            ops.scatter_rows(self.outputs, idx, valid, new)
             return
         # Sequential (reference order): ascending row index, refit with the current outputs.
         big = torch.iinfo(idx.dtype).max
@@ -706,52 +656,11 @@ class LLR(nn.Module):
         xk1_s = xk1.gather(1, order[..., None].expand(-1, -1, n + 1))
         dkk_s = dkk.gather(1, order[..., None].expand(-1, -1, self.k))  # rows j sorted
         for j in range(self.k):
-            yk = _gather_rows(self.outputs, idx)
+            yk = ops.gather_rows(self.outputs, idx)
             w = self._weights(dkk_s[:, j, :], vt)  # [B, k]
             beta, _, _ = self._fit(xk, yk, w)  # [B, n+1, ℓ]
             new = xk1_s[:, j : j + 1, :] @ beta  # [B, 1, ℓ]
-            _scatter_rows(self.outputs, idx_s[:, j : j + 1], valid_s[:, j : j + 1], new)
-
-
-def _check_bounds(low: float, high: float) -> None:
-    if not (math.isfinite(low) and math.isfinite(high)) or low > high:
-        raise ValueError(f"low and high must be finite with low <= high, got ({low}, {high})")
-
-
-def _gather_rows(buf: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
-    """buf [B, N, d], idx [B, ...] → [B, ..., d]."""
-    B, _, d = buf.shape
-    flat = idx.reshape(B, -1)
-    out = buf.gather(1, flat.unsqueeze(-1).expand(-1, -1, d))
-    return out.reshape(*idx.shape, d)
-
-
-def _scatter_rows(
-    buf: torch.Tensor, idx: torch.Tensor, valid: torch.Tensor, values: torch.Tensor
-) -> None:
-    """Write ``values`` [B, m, d] into rows ``idx`` [B, m] of ``buf`` [B, N, d] where ``valid``.
-
-    No host sync and a deterministic result: invalid entries are redirected to the first valid
-    entry of their learner (writing that entry's value again), or, for a learner without valid
-    entries, rewrite the row's current content.
-    """
-    B, _, d = buf.shape
-    idx = idx.clamp(min=0)
-    if valid is None:
-        buf.scatter_(1, idx[..., None].expand(-1, -1, d), values)
-        return
-    if idx.shape[1] == 1:
-        ix = idx[..., None].expand(-1, -1, d)
-        buf.scatter_(1, ix, torch.where(valid[..., None], values, buf.gather(1, ix)))
-        return
-    has = valid.any(dim=1, keepdim=True)  # [B, 1]
-    first = valid.to(torch.int8).argmax(dim=1, keepdim=True)  # [B, 1]
-    idx_f = torch.where(valid, idx, idx.gather(1, first))
-    val_first = values.gather(1, first[..., None].expand(-1, -1, d))
-    vals = torch.where(valid[..., None], values, val_first)
-    cur = buf.gather(1, idx_f[..., None].expand(-1, -1, d))
-    vals = torch.where(has[..., None], vals, cur)
-    buf.scatter_(1, idx_f[..., None].expand(-1, -1, d), vals)
+            ops.scatter_rows(self.outputs, idx_s[:, j : j + 1], valid_s[:, j : j + 1], new)
 
 
 def _squeeze_query(res: LLRQuery) -> LLRQuery:

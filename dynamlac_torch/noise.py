@@ -1,4 +1,4 @@
-"""Per-learner, counter-keyed Gaussian noise streams (SPEC.md §12).
+"""Per-learner, counter-keyed Gaussian noise streams (spec §12).
 
 Rule (so results can be reproduced from the seeds alone): draw number c (0-based) of stream s
 for a learner with seed σ is

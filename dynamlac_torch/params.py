@@ -1,4 +1,4 @@
-"""Parameters of the learners and the Dyna planner, and the paper's Table I presets (SPEC.md §11).
+"""Parameters of the learners and the Dyna planner, and the paper's Table I presets (spec §11).
 
 The four algorithms are two switches — the actor rule (``"sac"`` or ``"mlac"``) and the planner
 (off, or P planning iterations per control step) — so a preset is a rule, a
@@ -35,7 +35,9 @@ __all__ = [
     "reference_preset",
 ]
 
-RULES = ("sac", "mlac")
+#: the actor rules (spec §7.3, §7.4)
+ACTOR_RULES = ("sac", "mlac")
+RULES = ACTOR_RULES  # the name before 0.2
 MLAC_VARIANTS = ("costa", "grondman")
 ACTOR_INSERTS = ("executed", "paper")
 SEARCHES = ("exact", "reference_tree")
@@ -100,10 +102,12 @@ class LearnerParams:
     tree_rebuild_every: int = 5
     """Stored samples between the stale tree's snapshots (``search="reference_tree"`` only)."""
     action_timing: str = "after_planning"
-    """When a_{t+1} is chosen: "after_planning" (default, SPEC.md §8) or "before_planning" (the
+    """When a_{t+1} is chosen: "after_planning" (default, spec §8) or "before_planning" (the
     reference's Dyna-MLAC: π(s_{t+1}) + ε right after the real update, before planning)."""
 
     def __post_init__(self) -> None:
+        for name in ("critic_bounds", "state_scale"):  # lists from a config file → tuples
+            object.__setattr__(self, name, tuple(getattr(self, name)))
         for name in ("actor_memory", "critic_memory", "model_memory"):
             check_int(name, getattr(self, name), 2)
         check_int("actor_k", self.actor_k, 2, self.actor_memory)
@@ -138,7 +142,7 @@ class LearnerParams:
 
 @dataclass(frozen=True)
 class PlannerParams:
-    """Dyna planning parameters (SPEC.md §9). ``None`` step sizes mean "same as the real ones"."""
+    """Dyna planning parameters (spec §9). ``None`` step sizes mean "same as the real ones"."""
 
     planning_steps: int = 64
     """P: planning iterations per control step (any integer ≥ 1; skipped ones count)."""
@@ -181,7 +185,7 @@ class AlgorithmPreset:
     planner: PlannerParams | None = None
 
     def __post_init__(self) -> None:
-        check_choice("rule", self.rule, RULES)
+        check_choice("rule", self.rule, ACTOR_RULES)
 
     @property
     def uses_model(self) -> bool:
@@ -228,9 +232,9 @@ def _single(x: float) -> float:
 
 def reference_preset(preset: AlgorithmPreset) -> AlgorithmPreset:
     """``preset`` with every artefact of the authors' code that the package can replay switched
-    on at once (``reference_mode``; SPEC.md §15, docs/implementation.rst):
+    on at once (``reference_mode``; spec §15, docs/implementation.rst):
 
-    * the reference's episode end (``reference_episode_end=True``, SPEC.md §10);
+    * the reference's episode end (``reference_episode_end=True``, spec §10);
     * in-place neighbour smoothing (``smoothing="sequential"``);
     * the drivers' process-model k: 9 for MLAC and Dyna-SAC, 10 for Dyna-MLAC;
     * γ, λ and σ rounded to single precision;

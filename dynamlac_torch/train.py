@@ -1,6 +1,7 @@
 """Hydra entry point: compose a trainer from presets and torchrl nodes, train, print the curves.
 
-    python -m dynamlac_torch.train trainers=dyna_mlac envs=pendulum_hard trainer.updates_per_step=64
+    python -m dynamlac_torch.train trainers=dyna_mlac envs=pendulum_hard \\
+        trainer.dyna.planning_steps=64
     python -m dynamlac_torch.train trainers=standard_ac trainer.env.num_envs=8 \\
         +logger@trainer.logger=csv +trainer.logger.exp_name=sac
     python -m dynamlac_torch.train --help        # lists the config groups and our nodes
@@ -12,16 +13,16 @@ import json
 import os
 
 import hydra
-import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from . import configs  # noqa: F401  (stores our nodes in torchrl's groups before composing)
+from .numerics import set_reproducible_numerics
 
 
 @hydra.main(config_path="conf", config_name="train", version_base="1.3")
 def main(cfg: DictConfig) -> None:
-    torch.set_num_threads(1)
+    set_reproducible_numerics()
     trainer = hydra.utils.instantiate(cfg.trainer)
     trainer.train()
     curves = trainer.learning_curves

@@ -17,7 +17,7 @@ from dynamlac_torch import PendulumSwingUpEnv
 from dynamlac_torch.envs import swingup_reward
 from dynamlac_torch.learner import ActorCriticLearner
 from dynamlac_torch.params import DYNA_MLAC
-from dynamlac_torch.planning import DynaPlanner
+from dynamlac_torch.planning import DynaPlanner, EpisodeTracker
 from dynamlac_torch.trainers import greedy_returns
 
 
@@ -45,6 +45,7 @@ def main(argv: list[str] | None = None) -> torch.Tensor:
         auto_register_policy_transforms=False,
     )
     eval_env = PendulumSwingUpEnv.hard(B)
+    episodes = EpisodeTracker(B)  # which transitions open an episode (planning restarts there)
     curves = []
     for batch in collector:  # batch: [B, 1] transitions
         step = batch[:, 0]
@@ -56,7 +57,9 @@ def main(argv: list[str] | None = None) -> torch.Tensor:
             step["next", "observation"],
             step["next", "done"],
         )
-        planner.plan(args.updates)  # next action comes after planning
+        restart, _ = episodes.observe(step["next", "done"].reshape(B))
+        # the next action comes after planning; rollouts restart at an episode's first state
+        planner.plan(args.updates, restart=restart, start_state=step["observation"])
         if bool(step["next", "done"].all()):  # end of episode: greedy evaluation
             curves.append(greedy_returns(learner, eval_env, env.max_steps))
             print(f"episode {len(curves)}: mean greedy return {curves[-1].mean():.0f}")

@@ -1,8 +1,9 @@
-import torch
+from dynamlac_torch.numerics import set_reproducible_numerics  # imported first: sets MKL_CBWR
 
-# Small-tensor workloads are several times faster single-threaded on this machine
-# (see shared/notes/torchrl-0.15.md §1); the library's entry points do the same.
-torch.set_num_threads(1)
+# Small-tensor workloads are several times faster single-threaded, and batch invariance bit for
+# bit needs MKL's strict CNR mode on some CPUs (see dynamlac_torch/numerics.py); the library's
+# entry points do the same.
+set_reproducible_numerics()
 
 
 class _Interrupted(Exception):

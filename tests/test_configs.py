@@ -33,26 +33,65 @@ def _compose(overrides, config_dir=CONF, name="train"):
 def test_presets_instantiate_and_train(preset, rule, dyna):
     cfg = _compose(
         [f"trainers={preset}", "envs=pendulum_hard", "trainer.env.num_envs=2", "trainer.episodes=2"]
-        + (["trainer.updates_per_step=2"] if dyna else [])
+        + (["trainer.dyna.planning_steps=2"] if dyna else [])
     )
     trainer = instantiate(cfg.trainer)
     assert isinstance(trainer, LLRActorCriticTrainer)
     assert trainer.learner.rule == rule and trainer.learner.u_max == 1.5
     assert (trainer.planner_hook is not None) == dyna
     if dyna:
-        assert trainer.planner_hook.updates_per_step == 2
+        assert trainer.planner_hook.planner.params.planning_steps == 2
     trainer.train()  # 2 learners × 200 steps = 400 frames
     assert trainer.collected_frames == 400 and trainer.learning_curves.shape == (2, 2)
 
 
 def test_table_one_parameters_and_overrides():
     cfg = _compose(
-        ["trainers=mlac", "trainer.env.num_envs=3", "trainer.critic.k=15", "trainer.seed0=10"]
+        [
+            "trainers=mlac",
+            "trainer.env.num_envs=3",
+            "trainer.learner.critic_k=15",
+            "trainer.seed0=10",
+        ]
     )
     trainer = instantiate(cfg.trainer)
     p = trainer.learner.params
     assert (p.critic_lr, p.actor_lr, p.critic_memory, p.critic_k) == (0.3, 0.03, 2000, 15)
     assert trainer.learner.seeds == [10, 11, 12] and trainer.learner.u_max == 1.5
+
+
+@pytest.mark.parametrize("preset", ["standard_ac", "mlac", "dyna_standard_ac", "dyna_mlac"])
+def test_every_parameter_is_reachable_with_the_dataclass_defaults(preset):
+    """The trainer nodes hold every LearnerParams / PlannerParams field, with the presets'
+    values (one source of truth), and any of them can be overridden."""
+    from dataclasses import fields
+
+    from dynamlac_torch.params import LearnerParams, PlannerParams, get_preset
+
+    want = get_preset(preset)
+    cfg = _compose([f"trainers={preset}"])
+    node = cfg.trainer.learner
+    for f in fields(LearnerParams):
+        got = node[f.name]
+        got = tuple(got) if isinstance(want.learner.__dict__[f.name], tuple) else got
+        assert got == getattr(want.learner, f.name), f.name
+    if want.planner is None:
+        assert cfg.trainer.dyna is None
+    else:
+        assert {f.name for f in fields(PlannerParams)} <= set(cfg.trainer.dyna)
+    overrides = [
+        "trainer.learner.tree_rebuild_every=7",
+        "trainer.learner.state_scale=[0.5,2.0]",
+        "trainer.env.num_envs=1",
+    ]
+    if want.planner is not None:
+        overrides += ["trainer.dyna.sim_gamma=0.9", "trainer.dyna.sim_sigma=0.5"]
+    trainer = instantiate(_compose([f"trainers={preset}", *overrides]).trainer)
+    p = trainer.learner.params
+    assert p.tree_rebuild_every == 7 and p.state_scale == (0.5, 2.0)
+    if want.planner is not None:
+        planner = trainer.planner_hook.planner
+        assert planner.params.sim_gamma == 0.9 and planner.sigma == 0.5
 
 
 def test_composes_with_torchrl_nodes(tmp_path):
@@ -76,11 +115,11 @@ def test_composes_with_torchrl_nodes(tmp_path):
 
 
 def test_bad_values_named():
-    cfg = _compose(["trainers=standard_ac", "trainer.critic.k=5000"])
+    cfg = _compose(["trainers=standard_ac", "trainer.learner.critic_k=5000"])
     with pytest.raises(Exception, match="critic_k"):
         instantiate(cfg.trainer)
-    cfg = _compose(["trainers=standard_ac", "trainer.updates_per_step=4"])
-    with pytest.raises(Exception, match="updates_per_step"):
+    cfg = _compose(["trainers=dyna_mlac", "trainer.dyna.planning_steps=0"])
+    with pytest.raises(Exception, match="planning_steps"):
         instantiate(cfg.trainer)
 
 
@@ -109,7 +148,7 @@ def test_entry_point_help_and_run(tmp_path):
             "dynamlac_torch.train",
             "trainers=dyna_mlac",
             "envs=pendulum_hard",
-            "trainer.updates_per_step=2",
+            "trainer.dyna.planning_steps=2",
             "trainer.episodes=1",
             "trainer.env.num_envs=2",
             f"hydra.run.dir={tmp_path}",
@@ -132,5 +171,5 @@ def test_ill_typed_and_missing_fields_are_named(tmp_path):
         "defaults:\n  - trainer@trainer: dyna_mlac\n  - _self_\n"  # no env node
     )
     cfg = _compose([], config_dir=str(tmp_path), name="config")
-    with pytest.raises(Exception, match="env"):
+    with pytest.raises(Exception, match="Missing mandatory value: trainer.env"):
         instantiate(cfg.trainer)

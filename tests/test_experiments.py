@@ -38,7 +38,7 @@ def test_k_in_a_row_restarts_after_a_dip():
     assert k_in_a_row(curve, -1700, 2) == 2
     assert k_in_a_row([-1600, -1600], -1700, 3) is None
     assert k_in_a_row([-2000, -1600, -1600, -1600], -1700, 3) == 2  # window ends in the last one
-    with pytest.raises(ValueError, match="k"):
+    with pytest.raises(ValueError, match="^k must be"):
         k_in_a_row([0.0], 0.0, 0)
 
 

@@ -9,6 +9,7 @@ from dynamlac_torch.envs import PendulumSwingUpEnv
 from dynamlac_torch.learner import ActorCriticLearner
 from dynamlac_torch.noise import ACT_STREAM, NoiseStream
 from dynamlac_torch.params import MLAC, SAC, LearnerParams, get_preset
+from dynamlac_torch.planning import EpisodeTracker
 from dynamlac_torch.trainers import greedy_returns, make_trainer
 
 F64 = torch.float64
@@ -19,7 +20,7 @@ def tensors(module):
 
 
 def plain_loop(algorithm, seeds, episodes, setting="hard", planning_steps=None):
-    """A plain Python driver of SPEC.md §8 (no Collector, no Trainer) for comparison."""
+    """A plain Python driver of spec §8 (no Collector, no Trainer) for comparison."""
     from dynamlac_torch.planning import DynaPlanner
     from dynamlac_torch.trainers import env_reward_fn
 
@@ -38,6 +39,7 @@ def plain_loop(algorithm, seeds, episodes, setting="hard", planning_steps=None):
             learner, preset.planner, env_reward_fn(env), env.observation_low, env.observation_high
         )
     curves = []
+    episodes_seen = EpisodeTracker(learner.num_learners)
     for _ in range(episodes):
         td = env.reset()
         for _t in range(100):
@@ -47,8 +49,9 @@ def plain_loop(algorithm, seeds, episodes, setting="hard", planning_steps=None):
             learner.update(
                 td["observation"], a, eps, nxt["reward"], nxt["observation"], nxt["done"]
             )
+            restart, active = episodes_seen.observe(nxt["done"].reshape(-1))
             if planner is not None:
-                planner.plan(preset.planner.planning_steps)
+                planner.plan(restart=restart, start_state=td["observation"], active=active)
             td = nxt.clone()
         curves.append(greedy_returns(learner, ev, 100))
     return torch.stack(curves, 1), learner
@@ -80,6 +83,21 @@ def test_trainer_matches_plain_loop_mlac():
     curves, learner = plain_loop("mlac", [1, 2], 2, setting="normal")
     assert torch.equal(trainer.learning_curves, curves)
     assert torch.equal(trainer.learner.model.llr.outputs, learner.model.llr.outputs)
+
+
+@pytest.mark.parametrize("algorithm", ["dyna_sac", "dyna_mlac"])
+def test_trainer_matches_plain_loop_dyna(algorithm):
+    """The Trainer (Collector, DynaPlanningHook with its episode bookkeeping) and a plain loop
+    with an EpisodeTracker give the same curves and memories bit for bit, over an episode
+    boundary (2 episodes: the rollouts restart at the second episode's start)."""
+    trainer = make_trainer(algorithm, 2, [5, 6], setting="hard", episodes=2, planning_steps=3)
+    trainer.train()
+    curves, learner = plain_loop(algorithm, [5, 6], 2, planning_steps=3)
+    assert torch.equal(trainer.learning_curves, curves)
+    for name in ("actor", "critic", "model"):
+        got = getattr(trainer.learner, name).llr.outputs
+        assert torch.equal(got, getattr(learner, name).llr.outputs), name
+    assert trainer.planner_hook.planner.restarts.min() >= 2  # both episode starts, at least
 
 
 def test_trainer_logs_floats_and_keeps_no_tensor_per_step():
@@ -167,7 +185,8 @@ def test_traces_reset_at_episode_start():
     assert torch.equal(
         trainer.learner.critic.traces, torch.zeros_like(trainer.learner.critic.traces)
     )
-    assert trainer.learner.episode_step.item() == 0
+    # The next transition opens an episode.
+    assert not hasattr(trainer.learner, "episode_step")
 
 
 def test_reference_episode_end_changes_only_last_transition():
@@ -185,9 +204,13 @@ def test_reference_episode_end_changes_only_last_transition():
     )
     # The fake last transition (s, u) → s is what the model stored.
     assert torch.allclose(learner.model.llr.outputs[0, 0], learner.normalize(s)[0])
-    assert bool(learner.skip_planning.all())
+    # ... and no planning follows it.
+    tracker = EpisodeTracker(1, reference_episode_end=True)
+    assert tracker.observe(torch.tensor([True]))[1].tolist() == [False]
+    assert tracker.observe(torch.tensor([False]))[0].tolist() == [True]  # then a new episode
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("preset", [SAC, MLAC])
 def test_learning_improves_normal_setting(preset):
     """4 learners × 40 episodes on ±3 V: the last five greedy returns beat the first clearly.

@@ -1,4 +1,4 @@
-"""LLR memory against an independent NumPy implementation (plain loops, float64), SPEC.md §5.8."""
+"""LLR memory against an independent NumPy implementation (plain loops, float64), spec §5.8."""
 
 import math
 
@@ -314,13 +314,14 @@ def test_l6_evenly_rejects_crowded_and_evicts_sparse():
         m.relevance[0].numpy().copy(),
         12,
     )
-    before = m.outputs.clone()
     # Crowded region: rejected, but smoothing and relevance updates still happened.
     m.outputs[0, 1] = 4.0
     ref.Y[1] = 4.0
+    before, inputs_before = m.outputs.clone(), m.inputs.clone()  # after the hand-set value
     pos = m.insert(torch.tensor([[0.15]], dtype=F64), torch.tensor([[1.0]], dtype=F64))
     assert pos.item() == -1 == ref.insert(np.array([0.15]), np.array([1.0]))
-    assert not torch.equal(m.outputs, before)
+    assert not torch.equal(m.outputs, before)  # the neighbours were smoothed
+    assert torch.equal(m.inputs, inputs_before)  # rejected: no row was replaced
     np.testing.assert_allclose(m.outputs[0].numpy(), ref.Y, atol=1e-12)
     np.testing.assert_allclose(m.relevance[0].numpy(), ref.rel, atol=1e-15)
     # Sparse region: evicts the lowest-index row of minimum relevance.
@@ -563,17 +564,17 @@ def test_bad_constructor_arguments(kwargs, exc, field):
 
 def test_bad_query_and_insert_inputs():
     m = LLR(2, 20, 2, 1, 5)
-    with pytest.raises(ValueError, match="x"):
+    with pytest.raises(ValueError, match=r"^x must have shape \[2, 2\], got \[3, 2\]"):
         m.query(torch.zeros(3, 2, dtype=F64))
-    with pytest.raises(ValueError, match="x"):
+    with pytest.raises(ValueError, match=r"^x must have shape \[2, 2\]"):
         m.query(torch.zeros(2, 3, dtype=F64))
-    with pytest.raises(TypeError, match="x"):
+    with pytest.raises(TypeError, match="^x must have dtype torch.float64"):
         m.query(torch.zeros(2, 2, dtype=torch.float32))
     with pytest.raises(ValueError, match="finite"):
         m.query(torch.tensor([[0.0, float("nan")], [0.0, 0.0]], dtype=F64))
-    with pytest.raises(ValueError, match="y"):
+    with pytest.raises(ValueError, match="^y must be finite"):
         m.insert(torch.zeros(2, 2, dtype=F64), torch.tensor([[1.0], [float("inf")]], dtype=F64))
-    with pytest.raises(ValueError, match="y"):
+    with pytest.raises(ValueError, match=r"^y must have shape \[2, 1\]"):
         m.insert(torch.zeros(2, 2, dtype=F64), torch.zeros(2, 2, dtype=F64))
     with pytest.raises(TypeError, match="mask"):
         m.insert(torch.zeros(2, 2, dtype=F64), torch.zeros(2, 1, dtype=F64), torch.ones(2))
@@ -625,7 +626,7 @@ def test_add_to_and_add_all_bad_input():
         m.add_to(
             torch.zeros(2, 3, dtype=torch.int64), torch.full((2, 1), float("nan"), dtype=F64), -1, 1
         )
-    with pytest.raises(ValueError, match="low"):
+    with pytest.raises(ValueError, match="^low and high must be finite with low <= high"):
         m.add_to(torch.zeros(2, 3, dtype=torch.int64), torch.zeros(2, 1, dtype=F64), 1, -1)
     with pytest.raises(ValueError, match="delta"):
         m.add_all(torch.zeros(2, 9, dtype=F64), -1, 1)

@@ -44,15 +44,15 @@ def test_restart_after_rollout_cap(rule):
     learner = trained_learner(rule)
     params = PlannerParams(trust_var_fraction=1e12, trust_mean_distance_limit=1e12)
     planner = DynaPlanner(learner, params, swingup_reward, OBS_LOW, OBS_HIGH)
-    learner.started_episode.fill_(True)  # as after the first step of an episode
-    planner.plan(1)
+    start = torch.tensor([[-3.0, 0.5], [-2.5, -1.0]], dtype=F64)
+    yes, no = torch.ones(2, dtype=torch.bool), torch.zeros(2, dtype=torch.bool)
+    planner.plan(1, restart=yes, start_state=start)  # as after the first step of an episode
     assert planner.steps.tolist() == [1, 1]
-    learner.started_episode.fill_(False)
-    planner.plan(98)
+    planner.plan(98, restart=no, start_state=torch.zeros_like(start))  # not read: no restart
     assert planner.steps.tolist() == [99, 99]
-    planner.plan(1)  # the 100th simulated step restarts
+    planner.plan(1, restart=no, start_state=start)  # the 100th simulated step restarts
     assert planner.steps.tolist() == [0, 0]
-    assert torch.equal(planner.state, learner.episode_start_state)
+    assert torch.equal(planner.state, learner.normalize(start))
     assert planner.skipped.tolist() == [0, 0]
     assert planner.restarts.tolist() == [2, 2]  # the episode start and the cap
 
@@ -63,7 +63,9 @@ def test_untrusted_predictions_restart_and_count_as_skipped(rule):
     params = PlannerParams(trust_var_fraction=1e-300)
     planner = DynaPlanner(learner, params, swingup_reward, OBS_LOW, OBS_HIGH)
     before = tensors(learner)
-    planner.plan(7)
+    planner.plan(
+        7, restart=torch.ones(2, dtype=torch.bool), start_state=torch.zeros(2, 2, dtype=F64)
+    )
     assert planner.updates == 7 and planner.noise.counter == 7  # skipped iterations count
     assert planner.skipped.tolist() == [7, 7]
     assert planner.steps.tolist() == [0, 0]
@@ -99,7 +101,8 @@ def test_planning_reward_state(on_next):
     )
     spy = RewardSpy()
     planner = DynaPlanner(learner, params, spy, OBS_LOW, OBS_HIGH)
-    planner.plan(1)
+    start = torch.tensor([[-3.0, 0.5], [-2.5, -1.0]], dtype=F64)
+    planner.plan(1, restart=torch.ones(2, dtype=torch.bool), start_state=start)
     s0 = planner.state.clone()
     pred_before = None
     if on_next:
@@ -163,10 +166,21 @@ def test_planner_bad_arguments():
         DynaPlanner(sac_only, PlannerParams(), swingup_reward, OBS_LOW, OBS_HIGH)
     with pytest.raises(ValueError, match="planning_steps"):
         PlannerParams(planning_steps=0)
-    with pytest.raises(ValueError, match="updates_per_step"):
-        from dynamlac_torch.trainers import DynaPlanningHook
+    from dynamlac_torch.trainers import DynaPlanningHook
 
-        DynaPlanningHook(None, 0)
+    with pytest.raises(TypeError, match="planner must be a DynaPlanner"):
+        DynaPlanningHook(None)
+    planner = DynaPlanner(
+        ActorCriticLearner(1, "mlac", seeds=[0]), PlannerParams(), swingup_reward, OBS_LOW, OBS_HIGH
+    )
+    with pytest.raises(ValueError, match="updates_per_step"), pytest.warns(DeprecationWarning):
+        DynaPlanningHook(planner, 0)
+    with pytest.raises(ValueError, match="restart="):
+        planner.plan(1)
+    with pytest.raises(ValueError, match="start_state must have shape"):
+        planner.plan(
+            1, restart=torch.ones(1, dtype=torch.bool), start_state=torch.zeros(2, 2, dtype=F64)
+        )
     with pytest.raises(ValueError, match="planning"):
         make_trainer("sac", 1, [0], planning_steps=4)
 

@@ -8,7 +8,7 @@ from dynamlac_torch import ActorCriticLearner, get_preset
 from dynamlac_torch.envs import PendulumSwingUpEnv, swingup_reward
 from dynamlac_torch.experiments import RunConfig, run
 from dynamlac_torch.params import PlannerParams, reference_preset
-from dynamlac_torch.planning import DynaPlanner
+from dynamlac_torch.planning import DynaPlanner, EpisodeTracker
 
 
 @pytest.mark.parametrize("name", ["sac", "mlac", "dyna_sac", "dyna_mlac"])
@@ -52,6 +52,7 @@ def test_before_planning_acts_with_the_pre_planning_mean():
     for timing in ("after_planning", "before_planning"):
         learner, planner, env = _learner(timing)
         obs = env.reset()["observation"]
+        episodes = EpisodeTracker(learner.num_learners)
         diffs, prev_before = 0, None
         for t in range(60):
             a, mean, eps = learner.act(obs)
@@ -63,7 +64,8 @@ def test_before_planning_acts_with_the_pre_planning_mean():
             nxt = td["next", "observation"]
             learner.update(obs, a, eps, td["next", "reward"], nxt, td["next", "done"])
             prev_before = learner.greedy(nxt)
-            planner.plan(4)
+            restart, active = episodes.observe(td["next", "done"].reshape(-1))
+            planner.plan(4, restart=restart, start_state=obs, active=active)
             obs = nxt
         assert diffs > 0  # planning did move the actor, so the two timings are distinguishable
         # One noise draw per real step either way; before planning the 61st is already drawn.

@@ -1,5 +1,5 @@
 """The reference's stale kd-tree neighbour selection (``LLR(search="reference_tree")``) against
-an independent plain-loop re-implementation of the rule (SPEC.md §15, issue 21)."""
+an independent plain-loop re-implementation of the rule (spec §15, issue 21)."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Update rules against explicit computations on tiny memories (SPEC.md §6, §7)."""
+"""Update rules against explicit computations on tiny memories (spec §6, §7)."""
 
 import copy
 

@@ -9,7 +9,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from dynamlac_torch import LLR, ActorCriticLearner, PendulumSwingUpEnv, get_preset
 from dynamlac_torch.envs import swingup_reward
-from dynamlac_torch.planning import DynaPlanner
+from dynamlac_torch.planning import DynaPlanner, EpisodeTracker
 
 F64, F32 = torch.float64, torch.float32
 
@@ -32,6 +32,7 @@ def trained(rule="sac", B=3, steps=60, dtype=F64, use_model=None):
 
 def run_steps(learner, env, steps, planner=None):
     td = env.reset()
+    episodes = EpisodeTracker(learner.num_learners)
     for _ in range(steps):
         td = learner.policy_module()(td)
         td = env.step(td)
@@ -44,8 +45,9 @@ def run_steps(learner, env, steps, planner=None):
             nxt["observation"],
             nxt["done"],
         )
+        restart, active = episodes.observe(nxt["done"].reshape(-1))
         if planner is not None:
-            planner.plan(3)
+            planner.plan(3, restart=restart, start_state=td["observation"], active=active)
         td = env.step_mdp(td) if not bool(nxt["done"].any()) else env.reset()
     return td
 

@@ -1,5 +1,5 @@
 # Entry point config of `python -m dynamlac_torch.train`.
-#   python -m dynamlac_torch.train trainers=dyna_mlac envs=pendulum_hard trainer.updates_per_step=64
+#   python -m dynamlac_torch.train trainers=dyna_mlac envs=pendulum_hard trainer.dyna.planning_steps=64
 defaults:
   - trainers: dyna_mlac
   - envs: pendulum_hard

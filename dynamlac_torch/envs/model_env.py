@@ -3,7 +3,7 @@
 Row b of the batch steps learner b's :class:`~dynamlac_torch.approximators.ProcessModel`, so any
 torchrl policy (e.g. :meth:`ActorCriticLearner.greedy_module`) can roll out the learned model
 with ``env.rollout``. The Dyna planner itself does not use this env: its inner loop runs on plain
-tensors (SPEC.md §9) and pays no TensorDict/EnvBase overhead per planning step.
+tensors (spec §9) and pays no TensorDict/EnvBase overhead per planning step.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
-"""DC-motor pendulum swing-up (SPEC.md §3), batched over B independent pendulums.
+"""DC-motor pendulum swing-up (spec §3), batched over B independent pendulums.
 
-Symbols (SPEC.md §1, §3):
+Symbols (spec §1, §3):
 
 * θ — angle from upright, rad; wrapped to [−π, π) after each control step (0 upright, ±π
   hanging);
@@ -43,7 +43,7 @@ __all__ = [
 
 @dataclass(frozen=True)
 class PendulumConstants:
-    """Physical constants of the DC-motor pendulum (SPEC.md §3.1).
+    """Physical constants of the DC-motor pendulum (spec §3.1).
 
     Attributes:
         J: inertia, kg·m² (> 0).
@@ -72,7 +72,7 @@ class PendulumConstants:
 
 
 def wrap_angle(theta: torch.Tensor) -> torch.Tensor:
-    """Wrap angles to [−π, π) with a floor modulo: ((θ + π) mod 2π) − π (SPEC.md §3.3)."""
+    """Wrap angles to [−π, π) with a floor modulo: ((θ + π) mod 2π) − π (spec §3.3)."""
     return torch.remainder(theta + math.pi, 2 * math.pi) - math.pi
 
 
@@ -125,7 +125,7 @@ def swingup_reward(
     u: torch.Tensor,
     weights: tuple[float, float, float] = (5.0, 0.1, 1.0),
 ) -> torch.Tensor:
-    """r = −w_θ·θ'² − w_θ̇·θ̇'² − w_u·u² on the next (wrapped) state (SPEC.md §3.5).
+    """r = −w_θ·θ'² − w_θ̇·θ̇'² − w_u·u² on the next (wrapped) state (spec §3.5).
 
     Args:
         next_state: [..., 2] (θ' rad in [−π, π), θ̇' rad/s).
@@ -140,7 +140,7 @@ def swingup_reward(
 
 
 class PendulumSwingUpEnv(EnvBase):
-    """B independent DC-motor pendulums that start hanging and must swing up (SPEC.md §3).
+    """B independent DC-motor pendulums that start hanging and must swing up (spec §3).
 
     Keys: ``observation`` [B, 2] (θ rad in [−π, π), θ̇ rad/s), ``action`` [B, 1] volts,
     ``reward`` [B, 1], ``done`` / ``terminated`` / ``truncated`` [B, 1] bool.
@@ -290,5 +290,5 @@ class PendulumSwingUpEnv(EnvBase):
         )
 
     def _set_seed(self, seed: int | None) -> None:
-        # Deterministic plant: the seed is only recorded (SPEC.md §3.6).
+        # Deterministic plant: the seed is only recorded (spec §3.6).
         self._seed = seed

@@ -1,30 +1,33 @@
-"""The paper's sweep grids, episode budgets and published numbers (SPEC.md §13.5, §13.6, §14)."""
+"""The paper's sweep grids, episode budgets and published numbers (spec §13.5, §13.6, §14)."""
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-__all__ = ["FIGURES", "PAPER_FIG2", "PAPER_FIG3", "Cell", "figure_cells"]
+__all__ = ["FIGURES", "PAPER_FIG2", "PAPER_FIG3", "THRESHOLDS", "Cell", "figure_cells"]
+
+#: Rise-time threshold on the greedy return per setting (spec §13.4): hard ±1.5 V, normal ±3 V.
+THRESHOLDS = {"hard": -1700.0, "normal": -1000.0}
 
 P_GRID = (1, 2, 4, 8, 16, 32, 64, 128, 256, 512)
-#: learning-episode budgets per P (SPEC.md §13.5)
+#: learning-episode budgets per P (spec §13.5)
 BUDGETS = {
     ("hard", "dyna_sac"): dict(
-        zip(P_GRID, (300, 300, 250, 200, 150, 100, 50, 50, 40, 30), strict=False)
+        zip(P_GRID, (300, 300, 250, 200, 150, 100, 50, 50, 40, 30), strict=True)
     ),
     ("hard", "dyna_mlac"): dict(
-        zip(P_GRID, (300, 300, 250, 200, 150, 100, 50, 50, 40, 30), strict=False)
+        zip(P_GRID, (300, 300, 250, 200, 150, 100, 50, 50, 40, 30), strict=True)
     ),
     ("normal", "dyna_sac"): dict(
-        zip(P_GRID, (300, 300, 300, 300, 300, 300, 300, 50, 50, 20), strict=False)
+        zip(P_GRID, (300, 300, 300, 300, 300, 300, 300, 50, 50, 20), strict=True)
     ),
     ("normal", "dyna_mlac"): dict(
-        zip(P_GRID, (300, 300, 300, 300, 300, 300, 50, 50, 50, 20), strict=False)
+        zip(P_GRID, (300, 300, 300, 300, 300, 300, 50, 50, 50, 20), strict=True)
     ),
 }
 NON_DYNA_EPISODES = 600
 
-#: Fig. 3: memory sizes and the k used with each, per component (SPEC.md §14.3)
+#: Fig. 3: memory sizes and the k used with each, per component (spec §14.3)
 FIG3_SIZES = (15, 30, 60, 125, 250, 500, 1000, 2000)
 FIG3_K = {
     "actor": (2, 2, 2, 2, 3, 5, 10, 20),
@@ -33,7 +36,7 @@ FIG3_K = {
 }
 
 # Published rise times (first_above): (converged, runs, mean, ci_low, ci_high); P = 1 is the
-# plotted 2^0 point, i.e. the SAC / MLAC value (SPEC.md §14.1, §14.2).
+# plotted 2^0 point, i.e. the SAC / MLAC value (spec §14.1, §14.2).
 PAPER_FIG2 = {
     "hard": {
         "dyna_sac": {
@@ -106,7 +109,7 @@ PAPER_FIG3 = {
                 (-793, 36),
                 (-1198, 382),
             ),
-            strict=False,
+            strict=True,
         )
     ),
     "critic": dict(
@@ -122,7 +125,7 @@ PAPER_FIG3 = {
                 (-1041, 333),
                 (-1077, 298),
             ),
-            strict=False,
+            strict=True,
         )
     ),
     "model": dict(
@@ -138,7 +141,7 @@ PAPER_FIG3 = {
                 (-850, 90),
                 (-1017, 345),
             ),
-            strict=False,
+            strict=True,
         )
     ),
 }
@@ -206,7 +209,7 @@ def _fig3(preset: str) -> list[Cell]:
     sizes = FIG3_SIZES if preset == "full" else (60, 500)
     cells = []
     for comp, ks in FIG3_K.items():
-        for N, k in zip(FIG3_SIZES, ks, strict=False):
+        for N, k in zip(FIG3_SIZES, ks, strict=True):
             if N in sizes:
                 over = ((f"{comp}_memory", N), (f"{comp}_k", k))
                 cells.append(

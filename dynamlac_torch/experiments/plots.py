@@ -11,7 +11,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from .grids import PAPER_FIG2, PAPER_FIG3  # noqa: E402
+from .files import atomic_path  # noqa: E402
+from .grids import PAPER_FIG2, PAPER_FIG3, PAPER_NON_DYNA  # noqa: E402
 from .report import end_performance  # noqa: E402
 from .runner import read_curves  # noqa: E402
 from .stats import CellStats  # noqa: E402
@@ -19,14 +20,12 @@ from .stats import CellStats  # noqa: E402
 __all__ = ["plot_sweep"]
 
 COLORS = {"dyna_sac": "tab:blue", "dyna_mlac": "tab:red", "sac": "tab:blue", "mlac": "tab:red"}
-NON_DYNA = {"dyna_sac": "sac", "dyna_mlac": "mlac"}
 
 
 def _save(fig, path: str) -> str:
-    tmp = path + ".tmp.png"
-    fig.savefig(tmp, dpi=120, bbox_inches="tight")
+    with atomic_path(path, ".png") as tmp:
+        fig.savefig(tmp, dpi=120, bbox_inches="tight")
     plt.close(fig)
-    os.replace(tmp, path)
     return path
 
 
@@ -39,7 +38,7 @@ def plot_fig2(out: str, meta: dict, done: list) -> str:
         ours = [
             (0 if P is None else math.log2(P), st.n_converged / st.n_runs)
             for (a, P), st in sorted(by.items(), key=lambda kv: kv[0][1] or 0)
-            if a == algo or (P is None and a == NON_DYNA[algo])
+            if a == algo or (P is None and a == PAPER_NON_DYNA[algo])
         ]
         if ours:
             ax2.plot(*zip(*ours, strict=True), "-o", color=COLORS[algo], label=f"{algo} (ours)")
@@ -53,7 +52,7 @@ def plot_fig2(out: str, meta: dict, done: list) -> str:
             label=f"{algo} (paper)",
         )
         pts = []
-        base = by.get((NON_DYNA[algo], None))
+        base = by.get((PAPER_NON_DYNA[algo], None))
         if base is not None and base.mean is not None:  # the paper's 2^0 point
             pts.append((0, base))
         for (a, P), st in sorted(by.items(), key=lambda kv: kv[0][1] or 0):
@@ -112,8 +111,8 @@ def plot_fig3(out: str, meta: dict, done: list) -> str:
             ax.plot(xs, means, "-o", color=colors[comp], label=f"{comp} (ours)")
             ax.fill_between(
                 xs,
-                [m - h for m, h in zip(means, halves, strict=False)],
-                [m + h for m, h in zip(means, halves, strict=False)],
+                [m - h for m, h in zip(means, halves, strict=True)],
+                [m + h for m, h in zip(means, halves, strict=True)],
                 color=colors[comp],
                 alpha=0.2,
             )

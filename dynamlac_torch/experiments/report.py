@@ -1,4 +1,4 @@
-"""``report.md``: our rise times / end performance next to the paper's (SPEC.md §14)."""
+"""``report.md``: our rise times / end performance next to the paper's (spec §14)."""
 
 from __future__ import annotations
 
@@ -100,7 +100,7 @@ def write_report(out: str, meta: dict, done: list, figures: list[str]) -> str:
             "`first_above` (32 runs hard, 40 normal). The P = 1 paper entry of Dyna is the "
             "SAC/MLAC value; our genuine P = 1 Dyna runs have no published counterpart. "
             "Fisher p: two-sided Fisher exact test of our converged count against the paper's. "
-            "Mode: `default` (exact search, SPEC.md) or `reference` (the authors' code, "
+            "Mode: `default` (exact search, the package spec) or `reference` (the authors' code, "
             "`reference_mode=True`).",
             "",
             "| algorithm | P | episodes | mode | ours first_above | paper | CIs overlap | "

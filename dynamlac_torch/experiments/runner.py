@@ -31,8 +31,10 @@ from torchrl.trainers import Trainer, TrainerHookBase
 from .._validation import check_choice, check_int
 from ..envs.presets import get_env_preset
 from ..params import get_preset, reference_preset
-from ..trainers import SETTINGS, LLRActorCriticTrainer, make_trainer
+from ..trainers import SETTINGS, LLRActorCriticTrainer, converged_rule, make_trainer
 from ..trainers.trainer import make_env_trainer
+from .files import atomic_torch_save, atomic_write_text
+from .grids import THRESHOLDS
 from .loggers import LOGGERS, EpisodeLogger, make_logger
 from .stats import cell_stats, first_above, k_in_a_row
 
@@ -62,7 +64,7 @@ class RunConfig:
             preset of :mod:`~dynamlac_torch.envs.presets` (e.g. ``gym:Pendulum-v1``), whose
             parameter changes apply before ``overrides``.
         rise_k: window of the k_in_a_row rule.
-        stop_when_converged: stop once every learner met both rules (SPEC.md §13.5); rise
+        stop_when_converged: stop once every learner met both rules (spec §13.5); rise
             times are unaffected, later curve values are absent.
     """
 
@@ -110,7 +112,7 @@ class RunConfig:
     def threshold(self) -> float:
         if self.env != PLANT:
             return get_env_preset(self.env).threshold
-        return SETTINGS[self.setting]["threshold"]
+        return THRESHOLDS[self.setting]
 
     def preset(self):
         preset = get_preset(self.algorithm)
@@ -154,25 +156,6 @@ class RunConfig:
         d = dict(d)
         d["seeds"] = tuple(d["seeds"])
         return cls(**d)
-
-
-def atomic_write_text(path: str, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and an atomic rename."""
-    tmp = f"{path}.tmp.{os.getpid()}"
-    with open(tmp, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
-def _atomic_torch_save(obj: Any, path: str) -> None:
-    tmp = f"{path}.tmp.{os.getpid()}"
-    with open(tmp, "wb") as f:
-        torch.save(obj, f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def summarize_curves(curves: torch.Tensor, config: RunConfig) -> dict:
@@ -307,12 +290,10 @@ def run(
         if log_state is None:
             log.hparams(config.to_dict())
     if remaining > 0:
-        common = dict(
-            episodes=remaining,
-            progress_bar=progress,
-            stop_when_converged=config.stop_when_converged,
-            dtype=getattr(torch, config.dtype),
-        )
+        common = dict(episodes=remaining, progress_bar=progress, dtype=getattr(torch, config.dtype))
+        if config.stop_when_converged:
+            # A resumed run's evaluator holds the whole curve, so the rule sees all of it.
+            common["stop_rule"] = converged_rule(config.threshold)
         if config.env == PLANT:
             trainer = make_trainer(
                 config.preset(), B, list(config.seeds), setting=config.setting, **common
@@ -329,10 +310,7 @@ def run(
                 **common,
             )
         if state is not None:
-            trainer.learner.load_state_dict(state["learner"])
-            if trainer.planner_hook is not None:
-                trainer.planner_hook.load_state_dict(state["planner"])
-            trainer.evaluator.load_state_dict({"curves": prev_curves})
+            trainer.load_learning_state(state)
         t0 = time.time()
 
         def save() -> None:
@@ -340,12 +318,10 @@ def run(
             if log is not None:
                 e = trainer.evaluator.episodes
                 log.episode(e, trainer.evaluator.curves[:, -1], hook and hook.planner)
-            _atomic_torch_save(
+            atomic_torch_save(
                 {
                     "episodes_done": trainer.evaluator.episodes,
-                    "learner": trainer.learner.state_dict(),
-                    "planner": None if hook is None else hook.state_dict(),
-                    "curves": trainer.evaluator.curves,
+                    **trainer.learning_state(),
                     "wall_time": wall_before + time.time() - t0,
                     "config": config.to_dict(),
                     "logger": None if log is None else log.state_dict(),

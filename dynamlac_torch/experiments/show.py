@@ -8,12 +8,19 @@ import os
 
 import torch
 
+from ..envs import PendulumSwingUpEnv
 from ..learner import ActorCriticLearner
 from ..trainers import SETTINGS
-from ..trainers.evaluation import greedy_returns
+from .files import atomic_path
 from .runner import RunConfig
 
 __all__ = ["load_learner", "show"]
+
+#: the heat maps' velocity axis, ±OMEGA_RANGE rad/s (the swing-up stays well inside it)
+OMEGA_RANGE = 8 * math.pi
+#: figure sizes (inches) and resolutions (dots per inch) of the PNG and the GIF
+MAP_FIGSIZE, MAP_DPI = (11, 4.2), 110
+GIF_FIGSIZE = (3, 3)
 
 
 def load_learner(run_dir: str) -> tuple[ActorCriticLearner, RunConfig]:
@@ -39,13 +46,14 @@ def load_learner(run_dir: str) -> tuple[ActorCriticLearner, RunConfig]:
 
 
 @torch.no_grad()
-def greedy_trajectory(learner: ActorCriticLearner, u_max: float) -> torch.Tensor:
-    """Greedy episode of every learner: states [B, 101, 2] (start included)."""
-    from ..envs import PendulumSwingUpEnv
-
-    env = PendulumSwingUpEnv(learner.num_learners, u_max)
-    td = env.rollout(100, policy=learner.greedy_module(), break_when_any_done=False)
-    return torch.cat([td["observation"][:, :1], td["next", "observation"]], dim=1)
+def greedy_trajectory(
+    learner: ActorCriticLearner, env: PendulumSwingUpEnv
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """One greedy episode of every learner on ``env``: states [B, T + 1, 2] (start included)
+    and greedy returns [B] (the learning-curve value, spec §13.1)."""
+    td = env.rollout(env.max_steps, policy=learner.greedy_module(), break_when_any_done=False)
+    states = torch.cat([td["observation"][:, :1], td["next", "observation"]], dim=1)
+    return states, td["next", "reward"].sum(dim=(1, 2))
 
 
 def show(
@@ -63,16 +71,16 @@ def show(
     if not 0 <= learner_index < B:
         raise ValueError(f"learner must be in [0, {B - 1}], got {learner_index}")
     out_dir = out_dir or run_dir
-    u_max = SETTINGS[config.setting]["u_max"]
+    env = PendulumSwingUpEnv(B, SETTINGS[config.setting]["u_max"])
     th = torch.linspace(-math.pi, math.pi, resolution, dtype=torch.float64)
-    om = torch.linspace(-8 * math.pi, 8 * math.pi, resolution, dtype=torch.float64)
+    om = torch.linspace(-OMEGA_RANGE, OMEGA_RANGE, resolution, dtype=torch.float64)
     grid = torch.stack(torch.meshgrid(th, om, indexing="xy"), -1).reshape(-1, 2)
     pts = learner.normalize(grid).expand(B, -1, -1).contiguous()
     V = learner.critic.query(pts).value[learner_index, :, 0].reshape(resolution, resolution)
     pi = learner.actor.query_grid(pts)[learner_index].reshape(resolution, resolution)
-    traj = greedy_trajectory(learner, u_max)[learner_index]
-    ret = greedy_returns(learner, __import__("dynamlac_torch").PendulumSwingUpEnv(B, u_max), 100)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    states, ret = greedy_trajectory(learner, env)
+    traj = states[learner_index]
+    fig, axes = plt.subplots(1, 2, figsize=MAP_FIGSIZE)
     ext = [-math.pi, math.pi, om[0].item(), om[-1].item()]
     for ax, data, title, cmap in (
         (axes[0], V, "value V(θ, θ̇)", "viridis"),
@@ -89,10 +97,10 @@ def show(
         f"greedy return {ret[learner_index]:.0f}"
     )
     png = os.path.join(out_dir, "value_policy.png")
-    fig.savefig(png + ".tmp.png", dpi=110, bbox_inches="tight")
+    with atomic_path(png, ".png") as tmp:
+        fig.savefig(tmp, dpi=MAP_DPI, bbox_inches="tight")
     plt.close(fig)
-    os.replace(png + ".tmp.png", png)
-    fig, ax = plt.subplots(figsize=(3, 3))
+    fig, ax = plt.subplots(figsize=GIF_FIGSIZE)
     ax.set_xlim(-1.2, 1.2)
     ax.set_ylim(-1.2, 1.2)
     ax.set_aspect("equal")
@@ -103,12 +111,14 @@ def show(
     def frame(i):
         t = traj[i, 0].item()
         line.set_data([0, math.sin(t)], [0, math.cos(t)])
-        text.set_text(f"t = {0.03 * i:.2f} s")
+        text.set_text(f"t = {env.dt * i:.2f} s")
         return line, text
 
-    anim = FuncAnimation(fig, frame, frames=traj.shape[0], interval=30, blit=True)
+    # Real time: one frame per control period.
+    ms = 1000 * env.dt
+    anim = FuncAnimation(fig, frame, frames=traj.shape[0], interval=ms, blit=True)
     gif = os.path.join(out_dir, "swingup.gif")
-    anim.save(gif + ".tmp.gif", writer=PillowWriter(fps=33))
+    with atomic_path(gif, ".gif") as tmp:
+        anim.save(tmp, writer=PillowWriter(fps=round(1000 / ms)))
     plt.close(fig)
-    os.replace(gif + ".tmp.gif", gif)
     return [png, gif]

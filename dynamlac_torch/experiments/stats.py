@@ -1,4 +1,4 @@
-"""Rise times and their statistics (SPEC.md §13.2, §13.3).
+"""Rise times and their statistics (spec §13.2, §13.3).
 
 A learning curve is the greedy return after each learning episode, cr_1..cr_E (episodes are
 1-based). Rules, per run:
@@ -42,7 +42,7 @@ def k_in_a_row(curve, threshold: float, k: int = 3) -> int | None:
 
 @dataclass(frozen=True)
 class CellStats:
-    """Statistics of one cell (one algorithm, setting and P) under one rule (SPEC.md §13.3)."""
+    """Statistics of one cell (one algorithm, setting and P) under one rule (spec §13.3)."""
 
     n_runs: int
     n_converged: int

@@ -23,6 +23,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from .._validation import check_int
+from ..numerics import set_reproducible_numerics
 from .grids import Cell, figure_cells
 from .runner import RunConfig, atomic_write_text, load_summary, read_curves, run
 
@@ -43,9 +44,8 @@ def cell_config(cell: Cell, seeds: list[int]) -> RunConfig:
 def _run_cell(
     config: dict, out_dir: str, logger: str | None = None, group: str | None = None
 ) -> tuple[str, float]:
-    import torch
 
-    torch.set_num_threads(1)
+    set_reproducible_numerics()
     # One logger run per cell, under the sweep's logs/ folder, named after the cell.
     sweep_dir = os.path.dirname(os.path.dirname(out_dir))
     summary = run(
@@ -89,7 +89,7 @@ def run_sweep(
     Args:
         figure: ``fig2a``, ``fig2b`` or ``fig3`` (the report's and figure's layout).
         out: sweep directory.
-        preset: ``quick`` or ``full`` (SPEC.md §13.5 budgets).
+        preset: ``quick`` or ``full`` (spec §13.5 budgets).
         seeds: learners per cell; learner i of every cell gets seed seed0 + i.
         jobs: worker processes (each cell runs in a fresh process).
         cells: a custom grid instead of the preset's (same figure layout).
@@ -159,7 +159,8 @@ def load_cells(out: str) -> tuple[dict, list[tuple[Cell, dict]]]:
     return meta, done
 
 
-RULES = ("first_above", "k_in_a_row", "k_in_a_row_window_end", "first_above_relaxed")
+#: the rise-time columns of rise_times.csv (spec §13.2)
+RISE_RULES = ("first_above", "k_in_a_row", "k_in_a_row_window_end", "first_above_relaxed")
 
 
 def aggregate(out: str) -> dict:
@@ -181,7 +182,7 @@ def aggregate(out: str) -> dict:
             "mode",
             "learner",
             "seed",
-            *RULES,
+            *RISE_RULES,
             "final_return",
         ]
     )
@@ -201,7 +202,7 @@ def aggregate(out: str) -> dict:
                     cell_mode(s),
                     b,
                     seed,
-                    *["" if rt[r][b] is None else rt[r][b] for r in RULES],
+                    *["" if rt[r][b] is None else rt[r][b] for r in RISE_RULES],
                     repr(float(curves[b, -1])),
                 ]
             )

@@ -1,4 +1,4 @@
-"""Greedy evaluation after every learning episode: the learning curves (SPEC.md §13.1)."""
+"""Greedy evaluation after every learning episode: the learning curves (spec §13.1)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ __all__ = ["GreedyEvaluationHook", "converged_rule", "greedy_returns"]
 
 
 def converged_rule(threshold: float, k: int = 3) -> Callable[[torch.Tensor], bool]:
-    """``stop_when_converged`` (SPEC.md §13.5): every learner met both ``first_above`` and
+    """``stop_when_converged`` (spec §13.5): every learner met both ``first_above`` and
     ``k_in_a_row`` — rise times are then final; later curve values are simply absent."""
 
     def rule(curves: torch.Tensor) -> bool:

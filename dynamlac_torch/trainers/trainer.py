@@ -1,4 +1,4 @@
-"""A torchrl ``Trainer`` that trains B LLR actor-critic learners (SPEC.md §2, §8, §13).
+"""A torchrl ``Trainer`` that trains B LLR actor-critic learners (spec §2, §8, §13).
 
 There is no gradient optimiser: the Trainer's optimisation step is an
 :class:`~torchrl.trainers.OptimizationStepper` that calls the learner's real update on the
@@ -22,14 +22,15 @@ from .._validation import check_choice, check_int
 from ..envs import PendulumSwingUpEnv
 from ..learner import ActorCriticLearner
 from ..params import AlgorithmPreset, get_preset
-from .evaluation import GreedyEvaluationHook, converged_rule
+from .evaluation import GreedyEvaluationHook
 
 __all__ = ["LearnerStepper", "LearnerUpdate", "LLRActorCriticTrainer", "make_trainer", "SETTINGS"]
 
-#: The paper's two settings: action bound (V) and rise-time threshold on the greedy return.
+#: The paper's two settings of the plant: the action bound (V). (Their rise-time thresholds are
+#: an experiment concept: :data:`dynamlac_torch.experiments.grids.THRESHOLDS`.)
 SETTINGS = {
-    "hard": {"u_max": 1.5, "threshold": -1700.0},
-    "normal": {"u_max": 3.0, "threshold": -1000.0},
+    "hard": {"u_max": 1.5},
+    "normal": {"u_max": 3.0},
 }
 
 
@@ -185,6 +186,28 @@ class LLRActorCriticTrainer(Trainer):
         """Greedy return after each learning episode: [B, E]."""
         return self.evaluator.curves
 
+    def learning_state(self) -> dict:
+        """What a run resumes from at an episode boundary, from the registered parts' own
+        ``state_dict``: ``learner`` (memories, traces, noise counters), ``planner`` (the
+        :class:`DynaPlanningHook`'s rollouts, bookkeeping and counters, or None) and
+        ``curves`` [B, E] (the evaluator's). Tensors, numbers and dicts only. A fresh Collector
+        and env continue it, so the collector's state is not part of it."""
+        hook = self.planner_hook
+        return {
+            "learner": self.learner.state_dict(),
+            "planner": None if hook is None else hook.state_dict(),
+            "curves": self.evaluator.state_dict()["curves"],
+        }
+
+    def load_learning_state(self, state: dict) -> None:
+        """Restore :meth:`learning_state` (into a trainer built with the same configuration)."""
+        self.learner.load_state_dict(state["learner"])
+        if (state.get("planner") is None) != (self.planner_hook is None):
+            raise ValueError("the state and this trainer disagree on Dyna planning")
+        if self.planner_hook is not None:
+            self.planner_hook.load_state_dict(state["planner"])
+        self.evaluator.load_state_dict({"curves": state["curves"]})
+
 
 def _metrics_as_floats(optim_steps: int, average_losses: TensorDictBase | None) -> dict:
     """The step's metrics (``td_error_abs``, ``actor_step_abs``) and ``optim_steps`` for the
@@ -204,7 +227,6 @@ def make_trainer(
     episodes: int = 100,
     planning_steps: int | None = None,
     env_kwargs: dict | None = None,
-    stop_when_converged: bool = False,
     dtype: torch.dtype = torch.float64,
     device: torch.device | str | None = None,
     **trainer_kwargs,
@@ -219,8 +241,6 @@ def make_trainer(
         episodes: learning episodes.
         planning_steps: P for the Dyna algorithms (default: the preset's, 64).
         env_kwargs: extra :class:`PendulumSwingUpEnv` kwargs.
-        stop_when_converged: stop once every learner met both rise-time rules (threshold of
-            the setting, 3 in a row).
         **trainer_kwargs: passed to :class:`LLRActorCriticTrainer`.
     """
     preset = get_preset(algorithm) if isinstance(algorithm, str) else algorithm
@@ -232,9 +252,6 @@ def make_trainer(
         preset = preset.with_planning_steps(planning_steps)
     u_max = SETTINGS[setting]["u_max"]
     env = PendulumSwingUpEnv(num_learners, u_max, dtype=dtype, device=device, **(env_kwargs or {}))
-    if stop_when_converged:
-        # A resumed run's evaluator holds the whole curve, so the rule always sees all of it.
-        trainer_kwargs.setdefault("stop_rule", converged_rule(SETTINGS[setting]["threshold"]))
     return trainer_for_preset(preset, env, seeds, episodes, **trainer_kwargs)
 
 
@@ -265,7 +282,7 @@ def trainer_for_preset(
         planner = DynaPlanner(
             learner, preset.planner, env_reward_fn(env), env.observation_low, env.observation_high
         )
-        hook = DynaPlanningHook(planner, preset.planner.planning_steps)
+        hook = DynaPlanningHook(planner)
     return LLRActorCriticTrainer(learner, env, episodes, planner_hook=hook, **trainer_kwargs)
 
 
@@ -278,7 +295,6 @@ def make_env_trainer(
     dtype: torch.dtype = torch.float64,
     env_seed: int = 0,
     skip_episodes: int = 0,
-    stop_when_converged: bool = False,
     **trainer_kwargs,
 ) -> LLRActorCriticTrainer:
     """The trainer of one algorithm on an env preset (``dynamlac train --env NAME``).
@@ -316,9 +332,7 @@ def make_env_trainer(
         planner = DynaPlanner(
             learner, preset.planner, ep.reward_fn, ep.observation_low, ep.observation_high
         )
-        hook = DynaPlanningHook(planner, preset.planner.planning_steps)
-    if stop_when_converged:
-        trainer_kwargs.setdefault("stop_rule", converged_rule(ep.threshold))
+        hook = DynaPlanningHook(planner)
     return LLRActorCriticTrainer(
         learner,
         env,

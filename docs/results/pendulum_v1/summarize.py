@@ -15,6 +15,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from dynamlac_torch.experiments.files import atomic_path
 from dynamlac_torch.experiments.report import rst_table
 from dynamlac_torch.experiments.runner import atomic_write_text, read_curves  # noqa: E402
 
@@ -65,9 +66,8 @@ def main(root: str) -> None:
     plt.title("Pendulum-v1, 8 learners: mean (line) and range (band)")
     plt.grid(alpha=0.3)
     plt.legend(fontsize=8)
-    tmp = os.path.join(root, "learning_curves.tmp.png")
-    fig.savefig(tmp, dpi=120, bbox_inches="tight")
-    os.replace(tmp, os.path.join(root, "learning_curves.png"))
+    with atomic_path(os.path.join(root, "learning_curves.png"), ".png") as tmp:
+        fig.savefig(tmp, dpi=120, bbox_inches="tight")
     head = (
         "algorithm",
         "episodes",
