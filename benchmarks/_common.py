@@ -9,8 +9,6 @@ import time
 
 import torch
 
-from dynamlac_torch.experiments.files import atomic_write_text
-
 
 def machine() -> str:
     cpu = platform.processor() or platform.machine()
@@ -67,6 +65,9 @@ def print_table(title: str, header: list[str], rows: list[list], out: str | None
 
 def write_atomic(path: str, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file and a rename (never half a file)."""
+    # Imported here: the timing workers of --versions import older checkouts without it.
+    from dynamlac_torch.experiments.files import atomic_write_text
+
     atomic_write_text(path, text)
 
 

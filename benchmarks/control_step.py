@@ -32,8 +32,16 @@ from _common import (  # noqa: E402
 def trainer_ms(algo: str, B: int, episodes: int) -> float:
     from dynamlac_torch.trainers import make_trainer
 
-    tr = make_trainer(algo, B, list(range(B)), setting="hard", episodes=episodes)
-    tr._post_steps_log_ops.clear()  # time the control steps, not the greedy evaluation
+    def no_evaluation(learner):  # time the control steps, not the greedy evaluation
+        return torch.zeros(B, dtype=torch.float64)
+
+    try:
+        tr = make_trainer(
+            algo, B, list(range(B)), setting="hard", episodes=episodes, evaluate=no_evaluation
+        )
+    except TypeError:  # an older checkout (--versions) without the evaluate hook argument
+        tr = make_trainer(algo, B, list(range(B)), setting="hard", episodes=episodes)
+        tr._post_steps_log_ops.clear()
     t0 = time.perf_counter()
     tr.train()
     return (time.perf_counter() - t0) / (100 * episodes) * 1e3

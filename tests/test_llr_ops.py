@@ -123,7 +123,6 @@ def test_check_bounds_names_the_fields():
         ops.check_bounds(-math.inf, 0.0)
 
 
-
 def test_fit_diagnostics_of_a_singular_fit_is_untrusted_not_an_error():
     """AᵀA + λI singular (here: λ = 0 and two identical rows): the variance is +inf, which the
     trust test rejects, instead of a LinAlgError. Found by the fuzz test at 1e5-scale inputs with
