@@ -113,16 +113,27 @@ def _sweep(args: argparse.Namespace) -> int:
 
     preset = "full" if args.full else "quick"
     seeds = args.seeds if args.seeds is not None else (4 if preset == "quick" else 32)
-    res = run_sweep(
-        args.figure,
-        args.out,
-        preset=preset,
-        seeds=seeds,
-        seed0=args.seed0,
-        jobs=args.jobs,
-        progress=not args.quiet,
-        logger=args.logger,
-    )
+    from .experiments.sweep import SweepError
+
+    try:
+        res = run_sweep(
+            args.figure,
+            args.out,
+            preset=preset,
+            seeds=seeds,
+            seed0=args.seed0,
+            jobs=args.jobs,
+            progress=not args.quiet,
+            logger=args.logger,
+            backend=args.backend,
+            address=args.address,
+            retries=args.retries,
+            shard_seeds=args.shard_seeds,
+            max_episodes=args.max_episodes,
+        )
+    except SweepError as err:
+        print(f"dynamlac sweep: error: {err}", file=sys.stderr)
+        return 1
     print(
         f"{res['cells']}/{res['expected']} cells finished in {res['wall_time_s']:.0f} s; "
         f"wrote {args.out}/rise_times.csv, {args.out}/report.md"
@@ -259,6 +270,38 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--seed0", type=_nonnegative_int, default=0, help="first seed")
     sw.add_argument("--jobs", type=_positive_int, default=2, help="worker processes")
     sw.add_argument("--out", required=True, help="output directory")
+    sw.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="local process pool (default) or Ray (needs the [ray] extra)",
+    )
+    sw.add_argument(
+        "--address",
+        default=None,
+        help="Ray cluster to join: auto or HOST:PORT (default RAY_ADDRESS, else a local Ray "
+        "with --jobs CPUs)",
+    )
+    sw.add_argument(
+        "--retries",
+        type=_nonnegative_int,
+        default=3,
+        help="Ray: runs of a cell whose worker died (default 3)",
+    )
+    sw.add_argument(
+        "--shard-seeds",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="split each cell's seeds into shards of N learners (separate tasks, merged)",
+    )
+    sw.add_argument(
+        "--max-episodes",
+        type=_positive_int,
+        default=None,
+        metavar="E",
+        help="cap every cell's episode budget at E (a smoke test of a grid or a cluster)",
+    )
     _logger_argument(sw)
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(func=_sweep)
@@ -293,7 +336,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, FileNotFoundError) as err:
+    except (ValueError, FileNotFoundError, ImportError) as err:
         print(f"dynamlac {args.command}: error: {err}", file=sys.stderr)
         return 2
 

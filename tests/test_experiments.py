@@ -120,7 +120,8 @@ def test_corrupt_summary_is_recomputed(tmp_path):
     run(RunConfig("sac", "hard", 1, (0,)), d)
     with open(os.path.join(d, "summary.json"), "w") as f:
         f.write('{"config": {"episodes": 1}, "episodes_do')
-    s = run(RunConfig("sac", "hard", 1, (0,)), d)
+    with pytest.warns(UserWarning, match=r"ignoring '.*summary\.json' \(JSONDecodeError"):
+        s = run(RunConfig("sac", "hard", 1, (0,)), d)
     assert s["episodes_done"] == 1
     with open(os.path.join(d, "summary.json")) as f:
         assert json.load(f)["episodes_done"] == 1
@@ -241,8 +242,10 @@ def test_truncated_curves_detected_and_recomputed(tmp_path):
         f.writelines(lines[:-2])  # half-written file
     from dynamlac_torch.experiments import load_summary
 
-    assert load_summary(d) is None
-    run(cfg, d)
+    with pytest.warns(UserWarning, match="does not describe a finished run of its curves.csv"):
+        assert load_summary(d) is None
+    with pytest.warns(UserWarning, match=r"ignoring '.*summary\.json'"):
+        run(cfg, d)
     assert torch.equal(read_curves(d), ref)
 
 
@@ -254,5 +257,34 @@ def test_corrupt_checkpoint_is_not_used(tmp_path):
     os.remove(os.path.join(d, "summary.json"))
     with open(os.path.join(d, "checkpoint.pt"), "wb") as f:
         f.write(b"not a checkpoint")
-    run(cfg, d)
+    with pytest.warns(UserWarning, match=r"ignoring checkpoint '.*checkpoint\.pt'"):
+        run(cfg, d)
     assert torch.equal(read_curves(d), ref)
+
+
+class _Payload:
+    """Unpickling this runs code: it creates the directory ``path``."""
+
+    def __init__(self, path):
+        self.path = str(path)
+
+    def __reduce__(self):
+        return (os.mkdir, (self.path,))
+
+
+def test_crafted_checkpoint_runs_no_code_and_is_reported(tmp_path):
+    """A checkpoint from storage others can write to is loaded with weights_only=True: a pickle
+    that would run code is refused with a warning naming the file, and the run starts again."""
+    d = tmp_path / "r"
+    config = RunConfig("sac", "hard", 1, (0,))
+    run_interrupted(config, d, after=1)  # leaves config.json and checkpoint.pt
+    ckpt, evidence = d / "checkpoint.pt", tmp_path / "code-ran"
+    torch.save({"config": config.to_dict(), "episodes_done": 1, "x": _Payload(evidence)}, ckpt)
+    crafted = tmp_path / "crafted.pt"
+    crafted.write_bytes(ckpt.read_bytes())
+    with pytest.warns(UserWarning, match=r"ignoring checkpoint '.*checkpoint\.pt' \(Unpickling"):
+        s = run(config, str(d))
+    assert s["episodes_done"] == 1 and not evidence.exists()
+    # The same file unpickled without the guard would have run the payload.
+    torch.load(crafted, weights_only=False)
+    assert evidence.exists()

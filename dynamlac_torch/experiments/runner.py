@@ -21,6 +21,7 @@ import json
 import math
 import os
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
@@ -202,8 +203,27 @@ class _CheckpointHook(TrainerHookBase):
         trainer.register_op("post_steps_log", self)
 
 
-def load_summary(out_dir: str) -> dict | None:
-    """The finished run's summary, or None if the run is not finished or its files are corrupt."""
+def _first_line(err: BaseException) -> str:
+    lines = str(err).strip().splitlines()
+    return lines[0][:200] if lines else ""
+
+
+#: Test-only switch: a marker file path; the first checkpoint written while the variable is set
+#: and the marker is absent creates the marker and kills the process (as a crashed worker).
+TEST_EXIT_ENV = "DYNAMLAC_TEST_EXIT_AFTER_CHECKPOINT"
+
+
+def _test_exit_after_checkpoint() -> None:
+    marker = os.environ.get(TEST_EXIT_ENV)
+    if marker and not os.path.exists(marker):
+        with open(marker, "w") as f:
+            f.write(str(os.getpid()))
+        os._exit(1)
+
+
+def load_summary(out_dir: str, *, warn: bool = True) -> dict | None:
+    """The finished run's summary, or None if the run is not finished or its files are corrupt
+    (then, with ``warn``, a warning names the file: the run will be recomputed)."""
     path = os.path.join(out_dir, "summary.json")
     if not os.path.exists(path):
         return None
@@ -215,8 +235,20 @@ def load_summary(out_dir: str) -> dict | None:
         # curves.csv is detected and the run recomputed, never silently used).
         with open(os.path.join(out_dir, "curves.csv"), "rb") as f:
             complete = complete and hashlib.sha256(f.read()).hexdigest() == summary["curves_sha256"]
-    except (OSError, ValueError, KeyError, TypeError):
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        if warn:
+            warnings.warn(
+                f"ignoring {path!r} ({type(err).__name__}: {_first_line(err)}); "
+                "the run is recomputed",
+                stacklevel=2,
+            )
         return None
+    if not complete and warn:
+        warnings.warn(
+            f"ignoring {path!r}: it does not describe a finished run of its curves.csv; "
+            "the run is recomputed",
+            stacklevel=2,
+        )
     return summary if complete else None
 
 
@@ -267,10 +299,17 @@ def run(
     state = None
     if os.path.exists(ckpt_path):
         try:
-            state = torch.load(ckpt_path, weights_only=False)
+            # weights_only: the file may come from storage others write to, and nothing read
+            # back from it may run code (tensors, numbers, strings and containers only).
+            state = torch.load(ckpt_path, weights_only=True)
             if state["config"] != config.to_dict():
-                state = None
-        except Exception:  # a corrupt checkpoint is recomputed, never used
+                raise ValueError("it holds another configuration")
+        except Exception as err:  # a corrupt checkpoint is recomputed, never used
+            warnings.warn(
+                f"ignoring checkpoint {ckpt_path!r} ({type(err).__name__}: {_first_line(err)}); "
+                "the run starts again",
+                stacklevel=2,
+            )
             state = None
     episodes_done = 0 if state is None else int(state["episodes_done"])
     wall_before = 0.0 if state is None else float(state["wall_time"])
@@ -328,6 +367,7 @@ def run(
                 },
                 ckpt_path,
             )
+            _test_exit_after_checkpoint()
             if on_episode is not None:
                 on_episode(trainer.evaluator.episodes)
 
@@ -337,16 +377,10 @@ def run(
         wall = wall_before + time.time() - t0
     else:
         curves, wall = prev_curves, wall_before
-    summary = {
-        "config": config.to_dict(),
-        "episodes_done": int(curves.shape[1]),
-        "finished": True,
-        "wall_time_s": wall,
-    }
-    summary.update(summarize_curves(curves, config))
+    planning = None
     if trainer is not None and trainer.planner_hook is not None:
         p = trainer.planner_hook.planner
-        summary["planning"] = {
+        planning = {
             "updates": p.updates,
             "skipped": p.skipped.tolist(),
             "restarts": p.restarts.tolist(),
@@ -354,18 +388,44 @@ def run(
     elif state is not None and state.get("planner") is not None:
         p = state["planner"]["planner"]
         updates = p["updates"] if "updates" in p else p["_extra_state"]["updates"]
-        summary["planning"] = {
+        planning = {
             "updates": updates,
             "skipped": p["skipped"].tolist(),
             "restarts": p["restarts"].tolist(),
         }
+    summary = write_results(out_dir, config, curves, wall, planning)
+    if log is not None:
+        log.summary(summary)
+        log.logger.close()
+    return summary
+
+
+def write_results(
+    out_dir: str,
+    config: RunConfig,
+    curves: torch.Tensor,
+    wall_time_s: float,
+    planning: dict | None = None,
+    shards: int | None = None,
+) -> dict:
+    """Write a finished run's ``curves.csv`` and then its ``summary.json`` (the summary last, so a
+    half-written run is never taken for a finished one); returns the summary. ``shards``: the
+    number of shards a merged cell was run in (recorded; absent for an unsharded run)."""
+    summary = {
+        "config": config.to_dict(),
+        "episodes_done": int(curves.shape[1]),
+        "finished": True,
+        "wall_time_s": wall_time_s,
+    }
+    summary.update(summarize_curves(curves, config))
+    if planning is not None:
+        summary["planning"] = planning
+    if shards is not None:
+        summary["shards"] = shards
     text = curves_csv(curves, config.seeds)
     summary["curves_sha256"] = hashlib.sha256(text.encode()).hexdigest()
     atomic_write_text(os.path.join(out_dir, "curves.csv"), text)
     atomic_write_text(os.path.join(out_dir, "summary.json"), json.dumps(summary, indent=2) + "\n")
-    if log is not None:
-        log.summary(summary)
-        log.logger.close()
     return summary
 
 

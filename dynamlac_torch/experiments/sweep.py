@@ -1,9 +1,10 @@
-"""Sweeps: every cell of a figure as one batched run, cells in a local process pool.
+"""Sweeps: every cell of a figure as one batched run, on a local process pool or a Ray cluster.
 
 Layout of a sweep directory::
 
     DIR/sweep.json            figure, preset, seeds (a rerun with others is refused)
     DIR/cells/<cell>/...      one run directory per cell (see runner.run)
+    DIR/cells/<cell>/shards/  with shard_seeds: one run directory per shard of the seeds
     DIR/rise_times.csv        one row per cell and learner: rise times under every rule
     DIR/report.md             our numbers next to the paper's
     DIR/<figure>.png          the figure, plus learning_curves.png
@@ -17,17 +18,19 @@ import csv
 import io
 import json
 import math
-import multiprocessing as mp
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import replace
 
-from .._validation import check_int
-from ..numerics import set_reproducible_numerics
+import torch
+
+from .._validation import check_choice, check_int
+from .backends import BACKENDS, Task, import_ray, run_tasks
+from .files import atomic_write_text
 from .grids import Cell, figure_cells
-from .runner import RunConfig, atomic_write_text, load_summary, read_curves, run
+from .runner import RunConfig, load_summary, read_curves, write_results
 
-__all__ = ["aggregate", "cell_config", "load_cells", "run_sweep"]
+__all__ = ["SweepError", "aggregate", "cell_config", "load_cells", "merge_shards", "run_sweep"]
 
 
 def cell_config(cell: Cell, seeds: list[int]) -> RunConfig:
@@ -39,24 +42,6 @@ def cell_config(cell: Cell, seeds: list[int]) -> RunConfig:
         cell.planning_steps,
         dict(cell.overrides),
     )
-
-
-def _run_cell(
-    config: dict, out_dir: str, logger: str | None = None, group: str | None = None
-) -> tuple[str, float]:
-
-    set_reproducible_numerics()
-    # One logger run per cell, under the sweep's logs/ folder, named after the cell.
-    sweep_dir = os.path.dirname(os.path.dirname(out_dir))
-    summary = run(
-        RunConfig.from_dict(config),
-        out_dir,
-        logger=logger,
-        logger_name=os.path.basename(out_dir),
-        logger_group=group,
-        log_dir=sweep_dir,
-    )
-    return out_dir, summary["wall_time_s"]
 
 
 def _check_sweep(out: str, meta: dict) -> None:
@@ -83,6 +68,11 @@ def run_sweep(
     progress: bool = True,
     cells: list[Cell] | None = None,
     logger: str | None = None,
+    backend: str = "local",
+    address: str | None = None,
+    retries: int = 3,
+    shard_seeds: int | None = None,
+    max_episodes: int | None = None,
 ) -> dict:
     """Run (or finish) every cell of ``figure`` and write the table, report and figures.
 
@@ -91,15 +81,37 @@ def run_sweep(
         out: sweep directory.
         preset: ``quick`` or ``full`` (spec §13.5 budgets).
         seeds: learners per cell; learner i of every cell gets seed seed0 + i.
-        jobs: worker processes (each cell runs in a fresh process).
+        jobs: worker processes (local: each cell runs in a fresh process; Ray started here:
+            its CPUs).
         cells: a custom grid instead of the preset's (same figure layout).
         logger: a torchrl logger kind: one logger run per cell under ``<out>/logs/`` (the
             wandb group is the sweep's folder name).
+        backend: ``local`` (a process pool) or ``ray`` (see
+            :mod:`~dynamlac_torch.experiments.backends`).
+        address: Ray cluster to join (``auto``, ``HOST:PORT``; default ``RAY_ADDRESS``).
+        retries: Ray: runs of a task whose worker died.
+        shard_seeds: split each cell's seeds into shards of this many learners, run as separate
+            tasks under ``cells/<cell>/shards/`` and merged into the cell (equal to the
+            unsharded cell bit for bit: learners are independent of their batch position).
+        max_episodes: cap every cell's episode budget (a smoke test of a grid or a cluster).
+
+    Raises:
+        SweepError: some cells failed (named in the message); the others are finished and the
+        table, report and figures are written from them.
     """
     check_int("seeds", seeds, 1)
     check_int("seed0", seed0, 0)
     check_int("jobs", jobs, 1)
+    check_int("retries", retries, 0)
+    check_choice("backend", backend, BACKENDS)
+    if backend == "ray":
+        import_ray()  # a missing extra is an error before anything is written
+    if shard_seeds is not None:
+        check_int("shard_seeds", shard_seeds, 1)
     cells = figure_cells(figure, preset) if cells is None else list(cells)
+    if max_episodes is not None:
+        check_int("max_episodes", max_episodes, 1)
+        cells = [replace(c, episodes=min(c.episodes, max_episodes)) for c in cells]
     seed_list = list(range(seed0, seed0 + seeds))
     os.makedirs(os.path.join(out, "cells"), exist_ok=True)
     _check_sweep(
@@ -111,40 +123,90 @@ def run_sweep(
             "cells": [c.to_dict() for c in cells],
         },
     )
-    todo = []
+    tasks: list[Task] = []
+    sharded: dict[str, tuple[str, RunConfig, list[str]]] = {}
     for cell in cells:
         d = os.path.join(out, "cells", cell.name)
-        if load_summary(d) is None:
-            todo.append((cell_config(cell, seed_list).to_dict(), d))
+        if load_summary(d) is not None:
+            continue
+        if shard_seeds is None or shard_seeds >= len(seed_list):
+            tasks.append(Task(cell.name, cell_config(cell, seed_list).to_dict(), d))
+            continue
+        shard_dirs = []
+        for k in range(0, len(seed_list), shard_seeds):
+            chunk = seed_list[k : k + shard_seeds]
+            sd = os.path.join(d, "shards", f"seeds_{chunk[0]}-{chunk[-1]}")
+            shard_dirs.append(sd)
+            if load_summary(sd) is None:
+                name = f"{cell.name} seeds {chunk[0]}-{chunk[-1]}"
+                tasks.append(Task(name, cell_config(cell, chunk).to_dict(), sd))
+        sharded[cell.name] = (d, cell_config(cell, seed_list), shard_dirs)
     group = os.path.basename(os.path.abspath(out))
     t0 = time.time()
     bar = None
-    if progress and todo:
+    if progress and tasks:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(todo), desc=f"{figure} cells", unit="cell")
-    if todo:
-        if jobs == 1:
-            for cfg, d in todo:
-                _run_cell(cfg, d, logger, group)
-                if bar is not None:
-                    bar.update(1)
-        else:
-            ctx = mp.get_context("spawn")
-            # A fresh process per cell: nothing (memory included) carries over between cells.
-            with ProcessPoolExecutor(
-                max_workers=jobs, mp_context=ctx, max_tasks_per_child=1
-            ) as pool:
-                futures = [pool.submit(_run_cell, cfg, d, logger, group) for cfg, d in todo]
-                for fut in as_completed(futures):
-                    fut.result()
-                    if bar is not None:
-                        bar.update(1)
+        bar = tqdm(total=len(tasks), desc=f"{figure} tasks", unit="task")
+    failed = run_tasks(
+        tasks,
+        backend=backend,
+        jobs=jobs,
+        address=address,
+        retries=retries,
+        logger=logger,
+        group=group,
+        on_done=None if bar is None else (lambda _t: bar.update(1)),
+    )
     if bar is not None:
         bar.close()
+    for d, config, shard_dirs in sharded.values():
+        if all(load_summary(sd, warn=False) is not None for sd in shard_dirs):
+            merge_shards(d, config, shard_dirs)
     result = aggregate(out)
     result["wall_time_s"] = time.time() - t0
+    if failed:
+        lines = "\n".join(f"  {name}: {err}" for name, err in sorted(failed.items()))
+        raise SweepError(
+            f"{len(failed)} of {len(tasks)} tasks failed (the others finished; rerun to retry "
+            f"them):\n{lines}",
+            result,
+        )
     return result
+
+
+class SweepError(RuntimeError):
+    """Some of a sweep's cells failed; ``result`` is the aggregate of the others."""
+
+    def __init__(self, message: str, result: dict) -> None:
+        super().__init__(message)
+        self.result = result
+
+
+def merge_shards(out_dir: str, config: RunConfig, shard_dirs: list[str]) -> dict:
+    """Write the cell ``out_dir`` of ``config`` from its finished shards (in seed order): the
+    same ``curves.csv`` and ``summary.json`` an unsharded run writes, bit for bit, except the
+    wall time (the shards' sum) and ``shards`` (their number)."""
+    summaries = [load_summary(sd, warn=False) for sd in shard_dirs]
+    if any(s is None for s in summaries):
+        raise ValueError(f"{out_dir}: not every shard is finished")
+    curves = torch.cat([read_curves(sd) for sd in shard_dirs], dim=0)
+    seeds = [seed for s in summaries for seed in s["config"]["seeds"]]
+    if seeds != list(config.seeds):
+        raise ValueError(f"{out_dir}: the shards hold seeds {seeds}, the cell {config.seeds}")
+    planning = None
+    if summaries[0].get("planning") is not None:
+        planning = {
+            "updates": summaries[0]["planning"]["updates"],
+            "skipped": [x for s in summaries for x in s["planning"]["skipped"]],
+            "restarts": [x for s in summaries for x in s["planning"]["restarts"]],
+        }
+    os.makedirs(out_dir, exist_ok=True)
+    atomic_write_text(
+        os.path.join(out_dir, "config.json"), json.dumps(config.to_dict(), indent=2) + "\n"
+    )
+    wall = sum(s["wall_time_s"] for s in summaries)
+    return write_results(out_dir, config, curves, wall, planning, shards=len(shard_dirs))
 
 
 def load_cells(out: str) -> tuple[dict, list[tuple[Cell, dict]]]:

@@ -1,0 +1,102 @@
+"""Run inside a network namespace that has only the loopback (``unshare -n``): start a
+two-node Ray cluster on 127.0.0.1, run tiny sweeps on it and on the local backend, print JSON.
+
+    unshare -n sh -c 'ip link set lo up && python ray_cluster_check.py WORKDIR PORT'
+
+Everything Ray starts lives in that namespace, so none of its traffic can leave the machine;
+``ray stop --force`` ends it in any case.
+"""
+
+import json
+import os
+import subprocess
+import sys
+import warnings
+
+
+def sh(*args, env=None):
+    return subprocess.run(args, env=env, capture_output=True, text=True, check=False)
+
+
+def main(work: str, port: str) -> None:
+    # The cluster is alone in its network namespace: token authentication is turned off for
+    # the nodes, this driver and the CLI it starts alike.
+    os.environ["RAY_AUTH_MODE"] = "disabled"
+    os.environ["RAY_USAGE_STATS_ENABLED"] = "0"
+    from dynamlac_torch.experiments import run_sweep
+    from dynamlac_torch.experiments.grids import Cell
+    from dynamlac_torch.experiments.runner import TEST_EXIT_ENV
+    from dynamlac_torch.experiments.sweep import SweepError
+
+    address = f"127.0.0.1:{port}"
+    marker = os.path.join(work, "worker-died")
+    open(marker, "w").close()  # present: no worker exits until it is removed
+    env = dict(os.environ)
+    env[TEST_EXIT_ENV] = marker  # inherited by the raylets, hence by every Ray worker
+    cells = [Cell("fig2a", "sac", "hard", 2), Cell("fig2a", "dyna_mlac", "hard", 2, 2)]
+    out = {}
+    common = dict(seeds=2, jobs=2, progress=False, cells=cells)
+
+    def table(d):
+        with open(os.path.join(d, "rise_times.csv")) as f:
+            return f.read()
+
+    def curves(d):
+        return {c.name: open(os.path.join(d, "cells", c.name, "curves.csv")).read() for c in cells}
+
+    try:
+        head = sh(
+            "ray", "start", "--head", "--node-ip-address=127.0.0.1", f"--port={port}",
+            "--num-cpus=1", "--include-dashboard=false", "--disable-usage-stats", env=env,
+        )  # fmt: skip
+        node = sh(
+            "ray", "start", f"--address={address}", "--node-ip-address=127.0.0.1",
+            "--num-cpus=1", "--disable-usage-stats", env=env,
+        )  # fmt: skip
+        out["started"] = [head.returncode, node.returncode]
+        if head.returncode or node.returncode:
+            out["start_log"] = (head.stdout + head.stderr + node.stdout + node.stderr)[-3000:]
+            return
+        local = os.path.join(work, "local")
+        run_sweep("fig2a", local, **common)
+        # (a) the same grid on the cluster
+        ray_a = os.path.join(work, "ray_a")
+        run_sweep("fig2a", ray_a, backend="ray", address=address, **common)
+        import ray
+
+        ray.init(address=address, log_to_driver=False)
+        out["nodes"] = sorted(n["NodeManagerAddress"] for n in ray.nodes() if n["Alive"])
+        ray.shutdown()
+        out["a_identical"] = table(ray_a) == table(local) and curves(ray_a) == curves(local)
+        # (b) a worker dies after its first checkpoint; the retried task resumes and finishes
+        os.remove(marker)
+        ray_b = os.path.join(work, "ray_b")
+        run_sweep("fig2a", ray_b, backend="ray", address=address, **common)
+        out["b_worker_died"] = os.path.exists(marker)
+        out["b_identical"] = table(ray_b) == table(local) and curves(ray_b) == curves(local)
+        # (c) without retries the CLI names the failed cell; the other one finishes
+        os.remove(marker)
+        ray_c = os.path.join(work, "ray_c")
+        cli = sh(
+            sys.executable, "-m", "dynamlac_torch.cli", "sweep", "fig2a", "--quick",
+            "--seeds", "1", "--max-episodes", "1", "--backend", "ray", "--address", address,
+            "--retries", "0", "--quiet", "--out", ray_c,
+        )  # fmt: skip
+        out["c_returncode"] = cli.returncode
+        out["c_stderr"] = cli.stderr[-2000:]
+        # (d) sharded (one learner per task) equals unsharded, bit for bit
+        open(marker, "w").close()
+        ray_d = os.path.join(work, "ray_d")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            run_sweep("fig2a", ray_d, backend="ray", address=address, shard_seeds=1, **common)
+        out["d_identical"] = table(ray_d) == table(local) and curves(ray_d) == curves(local)
+    except SweepError as err:
+        out["sweep_error"] = str(err)
+    finally:
+        sh("ray", "stop", "--force", env=env)
+        print("RESULT " + json.dumps(out))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1], sys.argv[2])
