@@ -288,3 +288,35 @@ def test_crafted_checkpoint_runs_no_code_and_is_reported(tmp_path):
     # The same file unpickled without the guard would have run the payload.
     torch.load(crafted, weights_only=False)
     assert evidence.exists()
+
+
+def test_sharded_sweep_equals_unsharded_locally(tmp_path):
+    """--shard-seeds: shards of one learner each, merged, give the unsharded cells' curves and
+    rise_times.csv bit for bit (learners are independent of their batch position)."""
+    from dynamlac_torch.experiments.runner import load_summary
+
+    plain, sharded = str(tmp_path / "plain"), str(tmp_path / "sharded")
+    run_sweep("fig2a", plain, seeds=2, jobs=1, progress=False, cells=TINY)
+    run_sweep("fig2a", sharded, seeds=2, jobs=1, progress=False, cells=TINY, shard_seeds=1)
+    for name in ("rise_times.csv",) + tuple(f"cells/{c.name}/curves.csv" for c in TINY):
+        with open(os.path.join(plain, name)) as f, open(os.path.join(sharded, name)) as g:
+            assert f.read() == g.read(), name
+    for c in TINY:
+        a = load_summary(os.path.join(plain, "cells", c.name))
+        b = load_summary(os.path.join(sharded, "cells", c.name))
+        assert b.pop("shards") == 2
+        a.pop("wall_time_s"), b.pop("wall_time_s")
+        assert a == b, c.name
+
+
+def test_a_failing_cell_is_named_and_the_others_finish(tmp_path):
+    from dynamlac_torch.experiments.sweep import SweepError
+
+    out = tmp_path / "sw"
+    bad = out / "cells" / TINY[0].name
+    bad.mkdir(parents=True)
+    (bad / "config.json").write_text('{"algorithm": "mlac"}')  # another run's directory
+    with pytest.raises(SweepError, match=r"1 of 2 tasks failed.*\n  sac_hard: ValueError"):
+        run_sweep("fig2a", str(out), seeds=1, jobs=1, progress=False, cells=TINY)
+    assert (out / "cells" / TINY[1].name / "summary.json").exists()
+    assert (out / "rise_times.csv").exists()
