@@ -1,7 +1,8 @@
 """Table of the issue-21 ablation arms: ``python docs/results/ablation/summarize.py RUNS``.
 
 RUNS holds one ``arms.py`` output folder per arm (finished: ``summary.json`` and
-``curves.csv``; stopped early: ``checkpoint.pt``). For every arm it writes
+``curves.csv``; stopped early: ``checkpoint.pt``); an arm missing there is read from its
+committed ``docs/results/ablation/<arm>/curves.csv``. For every arm it writes
 ``docs/results/ablation/<arm>/curves.csv`` (per-learner greedy returns of the episodes run)
 and then ``table.rst``: learners that reach −1700 (``first_above``) within the episodes run,
 their mean rise time [95% CI], Fisher exact p against the default cell's count over the same
@@ -15,7 +16,8 @@ import torch
 
 from dynamlac_torch.experiments.grids import PAPER_FIG2
 from dynamlac_torch.experiments.report import rst_table
-from dynamlac_torch.experiments.runner import atomic_write_text, curves_csv, read_curves
+from dynamlac_torch.experiments.files import atomic_write_text
+from dynamlac_torch.experiments.runner import curves_csv, read_curves
 from dynamlac_torch.experiments.stats import cell_stats, first_above, fisher_exact_p
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -33,21 +35,25 @@ ORDER = (
 BUDGET = {128: 50, 512: 30}
 
 
-def arm_curves(d: str) -> torch.Tensor | None:
+def arm_curves(d: str, arm: str) -> torch.Tensor | None:
+    """The arm's curves from its run folder ``d``, else the committed ones (an arm of an
+    earlier session)."""
     if os.path.exists(os.path.join(d, "curves.csv")) and os.path.exists(
         os.path.join(d, "summary.json")
     ):
         return read_curves(d)
     ckpt = os.path.join(d, "checkpoint.pt")
     if os.path.exists(ckpt):
-        return torch.load(ckpt, weights_only=False)["curves"]
+        return torch.load(ckpt, weights_only=True)["curves"]
+    if os.path.exists(os.path.join(HERE, arm, "curves.csv")):
+        return read_curves(os.path.join(HERE, arm))
     return None
 
 
 def main(runs: str) -> None:
     rows = []
     for arm in ORDER:
-        c = arm_curves(os.path.join(runs, arm))
+        c = arm_curves(os.path.join(runs, arm), arm)
         if c is None or c.shape[1] == 0:
             continue
         algo, p_txt = arm.split("_P")
