@@ -320,3 +320,22 @@ def test_a_failing_cell_is_named_and_the_others_finish(tmp_path):
         run_sweep("fig2a", str(out), seeds=1, jobs=1, progress=False, cells=TINY)
     assert (out / "cells" / TINY[1].name / "summary.json").exists()
     assert (out / "rise_times.csv").exists()
+
+
+def test_local_pool_survives_a_worker_that_dies(tmp_path, monkeypatch):
+    """A worker process that dies (the test-only exit after the first checkpoint) breaks the
+    process pool; the cells it took down are run again alone, and the results equal a clean
+    sweep's."""
+    from dynamlac_torch.experiments.runner import TEST_EXIT_ENV
+
+    clean, crashed = str(tmp_path / "clean"), str(tmp_path / "crashed")
+    run_sweep("fig2a", clean, seeds=1, jobs=1, progress=False, cells=TINY)
+    marker = tmp_path / "died"
+    monkeypatch.setenv(TEST_EXIT_ENV, str(marker))
+    run_sweep("fig2a", crashed, seeds=1, jobs=2, progress=False, cells=TINY)
+    assert marker.exists()  # a worker did die
+    with (
+        open(os.path.join(clean, "rise_times.csv")) as f,
+        open(os.path.join(crashed, "rise_times.csv")) as g,
+    ):
+        assert f.read() == g.read()

@@ -21,6 +21,7 @@ import secrets
 import tempfile
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 
 from ..numerics import set_reproducible_numerics
@@ -111,6 +112,7 @@ def _run_local(tasks, jobs, logger, group, on_done) -> dict[str, str]:
                 on_done(t)
         return failed
     ctx = mp.get_context("spawn")
+    broken: list[Task] = []
     # A fresh process per task: nothing (memory included) carries over between cells.
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, max_tasks_per_child=1) as pool:
         futures = {
@@ -121,11 +123,28 @@ def _run_local(tasks, jobs, logger, group, on_done) -> dict[str, str]:
             t = futures[fut]
             try:
                 fut.result()
+            except BrokenProcessPool:
+                broken.append(t)  # a worker died: every unfinished task of the pool fails
+                continue
             except Exception as err:
                 failed[t.name] = f"{type(err).__name__}: {err}"
                 continue
             if on_done is not None:
                 on_done(t)
+    # A dead worker takes the pool's other unfinished tasks with it: run each of them again
+    # alone (from its checkpoint), so that only the task that kills its worker fails.
+    for t in broken:
+        with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
+            try:
+                pool.submit(_run_task, t.config, t.out_dir, logger, group).result()
+            except BrokenProcessPool:
+                failed[t.name] = "BrokenProcessPool: its worker process died"
+                continue
+            except Exception as err:
+                failed[t.name] = f"{type(err).__name__}: {err}"
+                continue
+        if on_done is not None:
+            on_done(t)
     return failed
 
 

@@ -14,9 +14,9 @@ import sys
 
 import torch
 
+from dynamlac_torch.experiments.files import atomic_write_text
 from dynamlac_torch.experiments.grids import PAPER_FIG2
 from dynamlac_torch.experiments.report import rst_table
-from dynamlac_torch.experiments.files import atomic_write_text
 from dynamlac_torch.experiments.runner import curves_csv, read_curves
 from dynamlac_torch.experiments.stats import cell_stats, first_above, fisher_exact_p
 
