@@ -75,6 +75,10 @@ def test_without_retries_the_cli_names_the_failed_cell(cluster_result):
     assert "1 of 6 tasks failed" in err and "_hard" in err, err
 
 
+def test_cli_quick_grid_on_ray_equals_local(cluster_result):
+    assert cluster_result["e_identical"]
+
+
 def test_sharded_cells_equal_unsharded(cluster_result):
     assert cluster_result["d_identical"]
 

@@ -84,6 +84,18 @@ def main(work: str, port: str) -> None:
         )  # fmt: skip
         out["c_returncode"] = cli.returncode
         out["c_stderr"] = cli.stderr[-2000:]
+        # (e) the CLI: the quick grid (capped at one episode) on Ray and locally
+        cli_out = {}
+        for backend in ("local", "ray"):
+            d = os.path.join(work, f"cli_{backend}")
+            extra = ["--address", address] if backend == "ray" else []
+            res = sh(
+                sys.executable, "-m", "dynamlac_torch.cli", "sweep", "fig2a", "--quick",
+                "--seeds", "2", "--max-episodes", "1", "--backend", backend, *extra,
+                "--quiet", "--out", d,
+            )  # fmt: skip
+            cli_out[backend] = (res.returncode, table(d) if res.returncode == 0 else res.stderr)
+        out["e_identical"] = cli_out["local"] == cli_out["ray"] and cli_out["ray"][0] == 0
         # (d) sharded (one learner per task) equals unsharded, bit for bit
         open(marker, "w").close()
         ray_d = os.path.join(work, "ray_d")
