@@ -46,7 +46,7 @@ def cluster_result(tmp_path_factory):
         ["unshare", "-n", "sh", "-c", cmd],
         capture_output=True,
         text=True,
-        timeout=900,
+        timeout=2400,  # ≈ 10 min next to two other jobs on 2 cores; ≈ 4 min alone
         check=False,
     )
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]

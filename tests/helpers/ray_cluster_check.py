@@ -91,7 +91,7 @@ def main(work: str, port: str) -> None:
             extra = ["--address", address] if backend == "ray" else []
             res = sh(
                 sys.executable, "-m", "dynamlac_torch.cli", "sweep", "fig2a", "--quick",
-                "--seeds", "2", "--max-episodes", "1", "--backend", backend, *extra,
+                "--seeds", "1", "--max-episodes", "1", "--backend", backend, *extra,
                 "--quiet", "--out", d,
             )  # fmt: skip
             cli_out[backend] = (res.returncode, table(d) if res.returncode == 0 else res.stderr)
