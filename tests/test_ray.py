@@ -2,7 +2,8 @@
 
 The cluster runs inside a network namespace with only the loopback (``unshare -n``), so none of
 Ray's traffic can leave the machine whatever interfaces its servers listen on, and every Ray
-process the check starts is stopped by it (``ray stop --force``).
+process the check starts is killed at the end (found by its temp dir; another Ray running on the
+machine is left alone), also when the check times out.
 """
 
 import json
@@ -41,18 +42,27 @@ def cluster_result(tmp_path_factory):
     if not _netns_available():
         pytest.skip("needs `unshare -n` (a loopback-only network namespace) to run Ray")
     work = tmp_path_factory.mktemp("ray")
-    cmd = f"ip link set lo up && exec {sys.executable} {HELPER} {work} {_free_port()}"
-    proc = subprocess.run(
-        ["unshare", "-n", "sh", "-c", cmd],
-        capture_output=True,
-        text=True,
-        timeout=2400,  # ≈ 10 min next to two other jobs on 2 cores; ≈ 4 min alone
-        check=False,
-    )
+    port = _free_port()
+    # Ray's sockets live under its temp dir (a short path: unix socket names are limited);
+    # its processes name it on their command lines, which is how they are found and stopped.
+    temp_dir = f"/tmp/dlray-{os.getpid()}-{port}"
+    cmd = f"ip link set lo up && exec {sys.executable} {HELPER} {work} {port} {temp_dir}"
+    try:
+        proc = subprocess.run(
+            ["unshare", "-n", "sh", "-c", cmd],
+            capture_output=True,
+            text=True,
+            timeout=2400,  # ≈ 10 min next to two other jobs on 2 cores; ≈ 4 min alone
+            check=False,
+        )
+    finally:  # also after a timeout: no process of this cluster survives the test
+        subprocess.run([sys.executable, HELPER, "--stop", temp_dir], check=False)
+        shutil.rmtree(temp_dir, ignore_errors=True)
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
     assert lines, f"no result (rc {proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
     result = json.loads(lines[-1][len("RESULT ") :])
     assert result.get("started") == [0, 0], result
+    assert result["stopped_processes"] > 0  # the cluster's processes were found and stopped
     assert "sweep_error" not in result, result["sweep_error"]
     return result
 

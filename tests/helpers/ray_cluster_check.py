@@ -1,10 +1,11 @@
 """Run inside a network namespace that has only the loopback (``unshare -n``): start a
 two-node Ray cluster on 127.0.0.1, run tiny sweeps on it and on the local backend, print JSON.
 
-    unshare -n sh -c 'ip link set lo up && python ray_cluster_check.py WORKDIR PORT'
+    unshare -n sh -c 'ip link set lo up && python ray_cluster_check.py WORKDIR PORT TEMPDIR'
+    python ray_cluster_check.py --stop TEMPDIR      # kills that cluster's processes, if any
 
 Everything Ray starts lives in that namespace, so none of its traffic can leave the machine;
-``ray stop --force`` ends it in any case.
+the cluster's processes (found by their ``--temp-dir``) are killed at the end.
 """
 
 import json
@@ -18,7 +19,30 @@ def sh(*args, env=None):
     return subprocess.run(args, env=env, capture_output=True, text=True, check=False)
 
 
-def main(work: str, port: str) -> None:
+def stop_cluster(temp_dir: str) -> int:
+    """Kill every process of the cluster started with ``--temp-dir temp_dir`` (its command
+    line names the directory) — only those: another Ray on the machine is left alone."""
+    import signal
+
+    killed = 0
+    for pid in os.listdir("/proc"):
+        if not pid.isdigit() or int(pid) == os.getpid():
+            continue
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as f:
+                cmd = f.read().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if temp_dir in cmd:
+            try:
+                os.kill(int(pid), signal.SIGKILL)
+                killed += 1
+            except OSError:
+                pass
+    return killed
+
+
+def main(work: str, port: str, temp_dir: str) -> None:
     # The cluster is alone in its network namespace: token authentication is turned off for
     # the nodes, this driver and the CLI it starts alike.
     os.environ["RAY_AUTH_MODE"] = "disabled"
@@ -47,7 +71,8 @@ def main(work: str, port: str) -> None:
     try:
         head = sh(
             "ray", "start", "--head", "--node-ip-address=127.0.0.1", f"--port={port}",
-            "--num-cpus=1", "--include-dashboard=false", "--disable-usage-stats", env=env,
+            f"--temp-dir={temp_dir}", "--num-cpus=1", "--include-dashboard=false",
+            "--disable-usage-stats", env=env,
         )  # fmt: skip
         node = sh(
             "ray", "start", f"--address={address}", "--node-ip-address=127.0.0.1",
@@ -106,9 +131,12 @@ def main(work: str, port: str) -> None:
     except SweepError as err:
         out["sweep_error"] = str(err)
     finally:
-        sh("ray", "stop", "--force", env=env)
+        out["stopped_processes"] = stop_cluster(temp_dir)
         print("RESULT " + json.dumps(out))
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], sys.argv[2])
+    if sys.argv[1] == "--stop":
+        stop_cluster(sys.argv[2])
+    else:
+        main(sys.argv[1], sys.argv[2], sys.argv[3])
