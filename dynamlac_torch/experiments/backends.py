@@ -101,15 +101,23 @@ def run_tasks(
 
 def _run_local(tasks, jobs, logger, group, on_done) -> dict[str, str]:
     failed: dict[str, str] = {}
+
+    def settle(t: Task, get) -> bool:
+        """Record the outcome of ``get()`` for ``t``; False when its worker process died."""
+        try:
+            get()
+        except BrokenProcessPool:
+            return False
+        except Exception as err:  # reported with the task's name; the others go on
+            failed[t.name] = f"{type(err).__name__}: {err}"
+            return True
+        if on_done is not None:
+            on_done(t)
+        return True
+
     if jobs == 1:
         for t in tasks:
-            try:
-                _run_task(t.config, t.out_dir, logger, group)
-            except Exception as err:  # reported with the task's name; the others go on
-                failed[t.name] = f"{type(err).__name__}: {err}"
-                continue
-            if on_done is not None:
-                on_done(t)
+            settle(t, lambda t=t: _run_task(t.config, t.out_dir, logger, group))
         return failed
     ctx = mp.get_context("spawn")
     broken: list[Task] = []
@@ -120,31 +128,15 @@ def _run_local(tasks, jobs, logger, group, on_done) -> dict[str, str]:
             for t in sorted(tasks, key=lambda t: -t.size)
         }
         for fut in as_completed(futures):
-            t = futures[fut]
-            try:
-                fut.result()
-            except BrokenProcessPool:
-                broken.append(t)  # a worker died: every unfinished task of the pool fails
-                continue
-            except Exception as err:
-                failed[t.name] = f"{type(err).__name__}: {err}"
-                continue
-            if on_done is not None:
-                on_done(t)
+            if not settle(futures[fut], fut.result):
+                broken.append(futures[fut])  # a worker died: the pool's unfinished tasks fail
     # A dead worker takes the pool's other unfinished tasks with it: run each of them again
     # alone (from its checkpoint), so that only the task that kills its worker fails.
     for t in broken:
         with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
-            try:
-                pool.submit(_run_task, t.config, t.out_dir, logger, group).result()
-            except BrokenProcessPool:
+            fut = pool.submit(_run_task, t.config, t.out_dir, logger, group)
+            if not settle(t, fut.result):
                 failed[t.name] = "BrokenProcessPool: its worker process died"
-                continue
-            except Exception as err:
-                failed[t.name] = f"{type(err).__name__}: {err}"
-                continue
-        if on_done is not None:
-            on_done(t)
     return failed
 
 
