@@ -19,21 +19,29 @@ def sh(*args, env=None):
     return subprocess.run(args, env=env, capture_output=True, text=True, check=False)
 
 
+#: set, to the cluster's temp dir, in the environment of every process the cluster starts
+MARK = "DYNAMLAC_RAY_CHECK_CLUSTER"
+
+
 def stop_cluster(temp_dir: str) -> int:
-    """Kill every process of the cluster started with ``--temp-dir temp_dir`` (its command
-    line names the directory) — only those: another Ray on the machine is left alone."""
+    """Kill every process of the cluster started with ``--temp-dir temp_dir`` — found by that
+    directory on its command line or by the :data:`MARK` variable in its environment (Ray's
+    agents rename their process titles) — and only those: another Ray is left alone."""
     import signal
 
     killed = 0
+    mark = f"{MARK}={temp_dir}".encode()
     for pid in os.listdir("/proc"):
         if not pid.isdigit() or int(pid) == os.getpid():
             continue
         try:
             with open(f"/proc/{pid}/cmdline", "rb") as f:
                 cmd = f.read().replace(b"\0", b" ").decode(errors="replace")
+            with open(f"/proc/{pid}/environ", "rb") as f:
+                environ = f.read().split(b"\0")
         except OSError:
             continue
-        if temp_dir in cmd:
+        if temp_dir in cmd or mark in environ:
             try:
                 os.kill(int(pid), signal.SIGKILL)
                 killed += 1
@@ -57,6 +65,7 @@ def main(work: str, port: str, temp_dir: str) -> None:
     open(marker, "w").close()  # present: no worker exits until it is removed
     env = dict(os.environ)
     env[TEST_EXIT_ENV] = marker  # inherited by the raylets, hence by every Ray worker
+    env[MARK] = temp_dir  # ... as is this, by which stop_cluster finds them all
     cells = [Cell("fig2a", "sac", "hard", 2), Cell("fig2a", "dyna_mlac", "hard", 2, 2)]
     out = {}
     common = dict(seeds=2, jobs=2, progress=False, cells=cells)
