@@ -225,3 +225,27 @@ def test_dyna_mlac_learns_hard_setting():
     trainer.train()
     reached = (trainer.learning_curves >= -1700).any(dim=1)
     assert int(reached.sum()) >= 5, trainer.learning_curves.max(dim=1).values
+
+
+def test_checkpoints_of_0_1_still_load():
+    """0.1 kept the episode bookkeeping in the learner and had no tracker in the hook's state:
+    such states load (the bookkeeping was saved at an episode end, where all restart)."""
+    trainer = make_trainer("dyna_sac", 2, [0, 1], setting="hard", episodes=1, planning_steps=2)
+    trainer.train()
+    learner_state = dict(trainer.learner.state_dict())
+    learner_state["episode_step"] = torch.zeros(2, dtype=torch.int64)
+    learner_state["episode_start_state"] = torch.zeros(2, 2, dtype=F64)
+    hook_state = trainer.planner_hook.state_dict()
+    hook_state.pop("episodes")
+    planner_state = dict(hook_state["planner"])
+    planner_state.pop("start_state")
+    hook_state["planner"] = planner_state
+    other = make_trainer("dyna_sac", 2, [0, 1], setting="hard", episodes=1, planning_steps=2)
+    other.learner.load_state_dict(learner_state)
+    other.planner_hook.load_state_dict(hook_state)
+    assert bool(other.planner_hook.episodes.starting.all())
+    assert torch.equal(other.learner.critic.llr.outputs, trainer.learner.critic.llr.outputs)
+    with pytest.raises(ValueError, match="planning_steps=2, this hook plans 3"):
+        make_trainer(
+            "dyna_sac", 2, [0, 1], setting="hard", episodes=1, planning_steps=3
+        ).planner_hook.load_state_dict(trainer.planner_hook.state_dict())
