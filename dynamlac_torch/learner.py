@@ -115,6 +115,10 @@ class ActorCriticLearner(nn.Module):
         #: ``action_timing="before_planning"``: the next step's (π(s'), ε, s', usable) chosen by
         #: :meth:`update`, before the planner changed the actor; None otherwise.
         self.pending_action: tuple[torch.Tensor, ...] | None = None
+        # The update's constants, made once (not per step or planning iteration): the real
+        # step's traced TD update, and the MLAC variant both kinds of step use.
+        self.real_sizes = StepSizes(p.actor_lr, p.critic_lr, p.gamma, p.lambda_)
+        self.mlac_settings = MLACSettings(p.mlac_variant, p.grondman_saturation)
 
     @property
     def dtype(self) -> torch.dtype:
@@ -290,13 +294,12 @@ class ActorCriticLearner(nn.Module):
             # the planner's caller skips it, see EpisodeTracker).
             s2 = torch.where(ref_end[:, None], s, s2)
         _, actor_q = self.actor.query(s)
-        sizes = StepSizes(p.actor_lr, p.critic_lr, p.gamma, p.lambda_)  # traced (λ) TD update
         gradient = None
         if self.rule == "mlac":
             # Model queried before this transition is written, the critic at ŝ' before this
             # step's critic update; one kNN call answers the critic at ŝ', s and s'.
             gradient = mlac_gradient(self.model, self.critic, s, action, td=True, next_state=s2)
-        out = self.apply_update(s, action, noise, reward, s2, sizes, actor_q, gradient)
+        out = self.apply_update(s, action, noise, reward, s2, self.real_sizes, actor_q, gradient)
         if self.model is not None:
             # Dyna-SAC: the reference wrote nothing for its fake last transition (for MLAC
             # the reference's model did learn s' = s there).
@@ -325,7 +328,6 @@ class ActorCriticLearner(nn.Module):
         """:func:`~dynamlac_torch.rules.actor_critic_update` on this learner's memories with its
         rule and MLAC variant: the one update shared by the real step (:meth:`update`) and every
         planning iteration (:class:`~dynamlac_torch.planning.DynaPlanner`). Normalised states."""
-        p = self.params
         return actor_critic_update(
             self.rule,
             self.actor,
@@ -337,7 +339,7 @@ class ActorCriticLearner(nn.Module):
             r,
             s_next_n,
             sizes,
-            mlac=MLACSettings(p.mlac_variant, p.grondman_saturation),
+            mlac=self.mlac_settings,
             actor_query=actor_query,
             gradient=gradient,
             mask=mask,
