@@ -270,9 +270,11 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--seed0", type=_nonnegative_int, default=0, help="first seed")
     sw.add_argument("--jobs", type=_positive_int, default=2, help="worker processes")
     sw.add_argument("--out", required=True, help="output directory")
+    from .experiments.backends import BACKENDS
+
     sw.add_argument(
         "--backend",
-        choices=("local", "ray"),
+        choices=BACKENDS,
         default="local",
         help="local process pool (default) or Ray (needs the [ray] extra)",
     )

@@ -14,15 +14,12 @@ package's small solves; a program's own large MKL products may run somewhat slow
 
 from __future__ import annotations
 
-import os
-
 import torch
 
 __all__ = ["set_reproducible_numerics"]
 
 
 def set_reproducible_numerics(threads: int = 1) -> None:
-    """Use ``threads`` intra-op threads (and request ``MKL_CBWR`` for child processes, unless
-    the user chose otherwise)."""
-    os.environ.setdefault("MKL_CBWR", "AUTO,STRICT")
+    """Use ``threads`` intra-op threads. (``MKL_CBWR`` is requested once, by the package's
+    import; child processes inherit it with the environment.)"""
     torch.set_num_threads(threads)
