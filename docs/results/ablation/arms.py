@@ -1,7 +1,8 @@
-"""The ablation arms of issue 21: ``python docs/results/ablation/arms.py NAME [OUT]``.
+"""The ablation arms of issue 21: ``python docs/results/ablation/arms.py NAME [OUT] [FIRST-LAST]``.
 
-Each arm is 16 learners (seeds 1000–1015) on the hard setting; see PLAN.md for the decision
-rules fixed before running. Run it from a frozen ``git worktree`` (one arm per core).
+Each arm is 16 learners (seeds 1000–1015, or the inclusive range FIRST-LAST, e.g. ``1016-1031``
+for an arm's second half) on the hard setting; see PLAN.md for the decision rules fixed before
+running. Run it from a frozen ``git worktree`` (one arm per core).
 """
 
 import sys
@@ -53,9 +54,13 @@ if __name__ == "__main__":
     torch.set_num_threads(1)
     name = sys.argv[1]
     out = sys.argv[2] if len(sys.argv) > 2 else f"runs/ablation/{name}"
+    seeds = SEEDS
+    if len(sys.argv) > 3:
+        first, last = (int(v) for v in sys.argv[3].split("-"))
+        seeds = tuple(range(first, last + 1))
     t0 = time.time()
     summary = run(
-        RunConfig(setting="hard", seeds=SEEDS, **ARMS[name]),
+        RunConfig(setting="hard", seeds=seeds, **ARMS[name]),
         out,
         on_episode=lambda e: print(name, "episode", e, round(time.time() - t0), flush=True),
     )
