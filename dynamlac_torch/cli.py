@@ -18,7 +18,19 @@ import torch
 
 from .numerics import set_reproducible_numerics
 
-ALGOS = ("sac", "mlac", "dyna-sac", "dyna-mlac", "standard-ac")
+ALGOS = ("sac", "mlac", "dyna-sac", "dyna-mlac", "standard-ac", "torchrl-soft-ac", "torchrl-td3")
+
+
+def _override(text: str) -> tuple[str, object]:
+    """argparse type: ``NAME=VALUE``; VALUE is read as JSON (numbers, lists, true/false, null),
+    otherwise kept as a string."""
+    name, sep, value = text.partition("=")
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    try:
+        return name, json.loads(value)
+    except ValueError:
+        return name, value
 
 
 def _int_at_least(low: int):
@@ -60,6 +72,7 @@ def _train(args: argparse.Namespace) -> int:
     from .experiments import RunConfig, run
 
     dyna = args.algo.startswith("dyna")
+    deep = args.algo.startswith("torchrl")
     if args.updates is not None and not dyna:
         raise SystemExit(
             f"dynamlac train: --updates applies to dyna-sac/dyna-mlac, not {args.algo}"
@@ -70,6 +83,7 @@ def _train(args: argparse.Namespace) -> int:
         args.episodes,
         tuple(range(args.seed0, args.seed0 + args.seeds)),
         args.updates if dyna else None,
+        dict(args.set or ()),
         stop_when_converged=args.stop_when_converged,
         reference_mode=args.reference_mode,
         dtype=args.dtype,
@@ -79,7 +93,10 @@ def _train(args: argparse.Namespace) -> int:
     if not args.quiet:
         from tqdm import tqdm
 
-        bar = tqdm(total=args.episodes, desc=f"{config.algorithm} episodes", unit="ep")
+        # torchrl's baselines train their learners one after another: count learner-episodes.
+        total = args.episodes * (args.seeds if deep else 1)
+        unit = "learner-ep" if deep else "ep"
+        bar = tqdm(total=total, desc=f"{config.algorithm} episodes", unit=unit)
     last = [0]
 
     def on_episode(e: int) -> None:
@@ -161,6 +178,26 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _compare(args: argparse.Namespace) -> int:
+    import os
+
+    from .experiments.comparison import write_comparison
+
+    runs = {}
+    for item in args.runs:
+        label, sep, path = item.rpartition("=")  # labels may hold "=" (P=8)
+        if not sep:
+            label, path = os.path.basename(os.path.normpath(item)), item
+        if label in runs:
+            raise ValueError(f"two runs are labelled {label!r}; label them LABEL=DIR")
+        runs[label] = path
+    md, png = write_comparison(runs, args.out)
+    with open(md) as f:
+        print(f.read())
+    print("\n".join(p for p in (md, png) if p))
+    return 0
+
+
 def _show(args: argparse.Namespace) -> int:
     from .experiments.show import show
 
@@ -201,7 +238,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--algo",
         required=True,
         choices=ALGOS,
-        help="sac (standard actor-critic), mlac, dyna-sac or dyna-mlac",
+        help="sac (standard actor-critic), mlac, dyna-sac or dyna-mlac; or torchrl's own deep "
+        "baselines torchrl-soft-ac (soft actor-critic, not the paper's SAC) and torchrl-td3 "
+        "(docs/comparison.rst)",
     )
     tr.add_argument(
         "--setting",
@@ -242,9 +281,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     tr.add_argument(
         "--dtype",
-        default="float64",
+        default=None,
         choices=("float64", "float32"),
-        help="float dtype of the env and of every memory (default float64)",
+        help="float dtype of the env and of every memory (default float64; torchrl's baselines "
+        "are float32 only)",
+    )
+    tr.add_argument(
+        "--set",
+        action="append",
+        type=_override,
+        metavar="NAME=VALUE",
+        help="override one parameter (repeatable): a LearnerParams field for the LLR learners "
+        "(e.g. critic_memory=250), a DeepRLParams field for torchrl's baselines (e.g. "
+        "gamma=0.97, updates_per_step=4, warmup_frames=1000)",
     )
     _logger_argument(tr)
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -252,12 +301,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     sw = sub.add_parser(
         "sweep",
-        help="run every cell of a paper figure",
-        description="Run the cells of Fig. 2a (hard), Fig. 2b (normal) or Fig. 3 "
-        "(memory sizes), one batched process per cell in a pool of "
+        help="run every cell of a paper figure (or of the torchrl baselines)",
+        description="Run the cells of Fig. 2a (hard), Fig. 2b (normal), Fig. 3 "
+        "(memory sizes) or the torchrl baselines (soft actor-critic and TD3, both settings; "
+        "docs/comparison.rst), one process per cell in a pool of "
         "J workers; finished cells are skipped.",
     )
-    sw.add_argument("figure", choices=("fig2a", "fig2b", "fig3"))
+    from .experiments.grids import FIGURES
+
+    sw.add_argument("figure", choices=tuple(FIGURES))
     g = sw.add_mutually_exclusive_group()
     g.add_argument("--quick", action="store_true", help="few cells, short budgets (default)")
     g.add_argument("--full", action="store_true", help="the paper's grid and budgets")
@@ -315,6 +367,18 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=text, description=text)
         p.add_argument("dir", help="sweep output directory")
         p.set_defaults(func=func)
+
+    cmp_ = sub.add_parser(
+        "compare",
+        help="head-to-head table and figure of finished runs (docs/comparison.rst)",
+        description="Write OUT/comparison.md and OUT/comparison.png for finished run "
+        "directories (sweep cells or train outputs) of one setting: rise times under both "
+        "rules, env steps to the threshold, last-10 greedy return, wall time per "
+        "learner-episode and per learner to the threshold.",
+    )
+    cmp_.add_argument("runs", nargs="+", metavar="[LABEL=]DIR", help="finished run directories")
+    cmp_.add_argument("--out", required=True, help="output directory")
+    cmp_.set_defaults(func=_compare)
 
     sh = sub.add_parser(
         "show",

@@ -105,3 +105,15 @@ def test_compile_benchmark_reports_exactness():
         [sys.executable, script, "--backend", "nope"], cwd=ROOT, capture_output=True, text=True
     )
     assert bad.returncode != 0 and "--backend" in bad.stderr
+
+
+def test_head_to_head_times_every_requested_algorithm(tmp_path):
+    out = tmp_path / "h2h.md"
+    script = os.path.join(ROOT, "benchmarks", "head_to_head.py")
+    args = ["--episodes", "1", "--batch", "2", "--only", "sac", "torchrl_td3", "--out", str(out)]
+    subprocess.run([sys.executable, script, *args], check=True, cwd=ROOT, capture_output=True)
+    rows = [line for line in out.read_text().splitlines() if line.startswith("| ")][1:]
+    assert [r.split("|")[1].strip() for r in rows] == ["SAC (LLR)", "torchrl TD3"]
+    cells = [[c.strip() for c in r.strip("|").split("|")] for r in rows]
+    assert cells[0][1] == "2" and cells[1][1] == "1"
+    assert float(cells[0][3]) > 0 and cells[1][4] == "1"

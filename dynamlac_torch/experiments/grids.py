@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 __all__ = ["FIGURES", "PAPER_FIG2", "PAPER_FIG3", "THRESHOLDS", "Cell", "figure_cells"]
 
@@ -149,21 +150,34 @@ PAPER_FIG3 = {
 
 @dataclass(frozen=True)
 class Cell:
-    """One point of a sweep: an algorithm, a setting, P, an episode budget, optional overrides."""
+    """One point of a sweep: an algorithm, a setting, P, an episode budget, optional overrides.
+
+    ``max_seeds`` caps the cell's learners below the sweep's seed count (the baselines' normal
+    setting runs 16 of the sweep's 32); None runs them all. ``tag`` ends the cell's name, to tell
+    apart cells that differ only in their overrides (a sensitivity check)."""
 
     figure: str
     algorithm: str
     setting: str
     episodes: int
     planning_steps: int | None = None
-    overrides: tuple[tuple[str, int], ...] = field(default_factory=tuple)
+    overrides: tuple[tuple[str, Any], ...] = field(default_factory=tuple)
     component: str | None = None
     memory: int | None = None
+    max_seeds: int | None = None
+    tag: str | None = None
 
     def to_dict(self) -> dict:
         d = asdict(self)
         d["overrides"] = [list(o) for o in self.overrides]
+        for name in ("max_seeds", "tag"):
+            if d[name] is None:
+                del d[name]  # the sweep.json of every earlier sweep still matches
         return d
+
+    def seeds(self, sweep_seeds: list[int]) -> list[int]:
+        """This cell's seeds out of the sweep's."""
+        return list(sweep_seeds if self.max_seeds is None else sweep_seeds[: self.max_seeds])
 
     @classmethod
     def from_dict(cls, d: dict) -> Cell:
@@ -178,11 +192,14 @@ class Cell:
             parts.append(f"P{self.planning_steps}")
         if self.component is not None:
             parts.append(f"{self.component}{self.memory}")
+        if self.tag is not None:
+            parts.append(self.tag)
         return "_".join(parts)
 
 
 def figure_cells(figure: str, preset: str = "quick") -> list[Cell]:
-    """The cells of ``fig2a``, ``fig2b`` or ``fig3`` for the ``quick`` or ``full`` preset."""
+    """The cells of ``fig2a``, ``fig2b``, ``fig3`` or ``baselines`` for the ``quick`` or
+    ``full`` preset."""
     if figure not in FIGURES:
         raise ValueError(f"figure must be one of {sorted(FIGURES)}, got {figure!r}")
     if preset not in ("quick", "full"):
@@ -227,8 +244,45 @@ def _fig3(preset: str) -> list[Cell]:
     return cells
 
 
+#: torchrl's deep baselines (issue 17, docs/comparison.rst): learning episodes per cell and
+#: the normal setting's learner count (the hard setting runs the sweep's 32).
+BASELINE_ALGORITHMS = ("torchrl_soft_ac", "torchrl_td3")
+BASELINE_EPISODES = 300
+BASELINE_NORMAL_SEEDS = 16
+#: The hyper-parameters the full cells run with (DeepRLParams overrides): torchrl's published
+#: settings unless the sensitivity check (docs/comparison.rst) picked others.
+BASELINE_OVERRIDES: dict[str, tuple[tuple[str, Any], ...]] = {
+    "torchrl_soft_ac": (),
+    "torchrl_td3": (),
+}
+
+
+def _baselines(preset: str) -> list[Cell]:
+    if preset == "quick":
+        return [
+            Cell("baselines", a, "hard", 20, None, BASELINE_OVERRIDES[a])
+            for a in BASELINE_ALGORITHMS
+        ]
+    cells = []
+    for setting, max_seeds in (("hard", None), ("normal", BASELINE_NORMAL_SEEDS)):
+        for a in BASELINE_ALGORITHMS:
+            cells.append(
+                Cell(
+                    "baselines",
+                    a,
+                    setting,
+                    BASELINE_EPISODES,
+                    None,
+                    BASELINE_OVERRIDES[a],
+                    max_seeds=max_seeds,
+                )
+            )
+    return cells
+
+
 FIGURES = {
     "fig2a": lambda preset: _fig2("hard", "fig2a", preset),
     "fig2b": lambda preset: _fig2("normal", "fig2b", preset),
     "fig3": _fig3,
+    "baselines": _baselines,
 }

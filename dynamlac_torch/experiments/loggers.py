@@ -86,6 +86,11 @@ class EpisodeLogger:
                 value = getattr(planner, name).double().mean().item()
                 self.logger.log_scalar(f"planning/{name}", value, step=episode)
 
+    def learner_episode(self, learner: int, episode: int, greedy_return: float) -> None:
+        """One learner's greedy return after its learning episode ``episode`` (1-based): the
+        torchrl baselines train their learners one after another."""
+        self.logger.log_scalar(f"greedy_return/learner_{learner}", greedy_return, step=episode)
+
     def summary(self, summary: dict) -> None:
         """Rise times of a finished run, at its last episode."""
         step = int(summary["episodes_done"])

@@ -17,12 +17,12 @@ from .report import end_performance  # noqa: E402
 from .runner import read_curves  # noqa: E402
 from .stats import CellStats  # noqa: E402
 
-__all__ = ["plot_sweep"]
+__all__ = ["plot_sweep", "save_figure"]
 
 COLORS = {"dyna_sac": "tab:blue", "dyna_mlac": "tab:red", "sac": "tab:blue", "mlac": "tab:red"}
 
 
-def _save(fig, path: str) -> str:
+def save_figure(fig, path: str) -> str:
     with atomic_path(path, ".png") as tmp:
         fig.savefig(tmp, dpi=120, bbox_inches="tight")
     plt.close(fig)
@@ -92,7 +92,7 @@ def plot_fig2(out: str, meta: dict, done: list) -> str:
     ax2.set_title("learners that reach the threshold")
     ax2.grid(alpha=0.3)
     ax2.legend(fontsize=8)
-    return _save(fig, os.path.join(out, f"{meta['figure']}.png"))
+    return save_figure(fig, os.path.join(out, f"{meta['figure']}.png"))
 
 
 def plot_fig3(out: str, meta: dict, done: list) -> str:
@@ -131,7 +131,7 @@ def plot_fig3(out: str, meta: dict, done: list) -> str:
     ax.set_title(f"fig3: Dyna-MLAC, ±3 V, {len(meta['seeds'])} seeds ({meta['preset']})")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    return _save(fig, os.path.join(out, "fig3.png"))
+    return save_figure(fig, os.path.join(out, "fig3.png"))
 
 
 def plot_learning_curves(out: str, meta: dict, done: list) -> str:
@@ -146,11 +146,13 @@ def plot_learning_curves(out: str, meta: dict, done: list) -> str:
     ax.set_title(f"{meta['figure']}: learning curves")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=6, ncol=2)
-    return _save(fig, os.path.join(out, "learning_curves.png"))
+    return save_figure(fig, os.path.join(out, "learning_curves.png"))
 
 
 def plot_sweep(out: str, meta: dict, done: list) -> list[str]:
     if not done:
         return []
+    if meta["figure"] == "baselines":  # no rise-time-vs-P figure: just the curves
+        return [plot_learning_curves(out, meta, done)]
     main = plot_fig3(out, meta, done) if meta["figure"] == "fig3" else plot_fig2(out, meta, done)
     return [main, plot_learning_curves(out, meta, done)]

@@ -6,7 +6,7 @@ import math
 import os
 import statistics
 
-from .grids import PAPER_FIG2, PAPER_FIG3, PAPER_NON_DYNA
+from .grids import PAPER_FIG2, PAPER_FIG3, PAPER_NON_DYNA, THRESHOLDS
 from .runner import atomic_write_text, read_curves
 from .stats import CellStats, fisher_exact_p
 
@@ -70,7 +70,25 @@ def write_report(out: str, meta: dict, done: list, figures: list[str]) -> str:
     if missing:
         lines.append(f"Not run (yet): {', '.join(missing)}.")
     lines.append("")
-    if fig == "fig3":
+    if fig == "baselines":
+        from .comparison import comparison_row, comparison_table
+
+        for setting in ("hard", "normal"):
+            rows = [
+                comparison_row(cell.name, s, read_curves(os.path.join(out, "cells", cell.name)))
+                for cell, s in done
+                if cell.setting == setting
+            ]
+            if rows:
+                lines += [
+                    f"## {setting} setting (threshold {THRESHOLDS[setting]})",
+                    "",
+                    "torchrl's deep baselines (docs/comparison.rst): rise time in learning "
+                    "episodes, mean [95% CI] (converged/runs); env steps = rise episode × 100.",
+                    "",
+                    comparison_table(rows),
+                ]
+    elif fig == "fig3":
         lines += [
             "Episode-20 greedy return (mean ± 95% CI half-width) of Dyna-MLAC, ±3 V, "
             "varying one memory at a time.",

@@ -30,6 +30,7 @@ import torch
 from torchrl.trainers import Trainer, TrainerHookBase
 
 from .._validation import check_choice, check_int
+from ..baselines import DEEP_ALGORITHMS, DeepRLParams, canonical_deep_algorithm
 from ..envs.presets import get_env_preset
 from ..params import get_preset, reference_preset
 from ..trainers import SETTINGS, LLRActorCriticTrainer, converged_rule, make_trainer
@@ -50,7 +51,10 @@ class RunConfig:
     """What one run trains (all fields are written to ``config.json``).
 
     Attributes:
-        algorithm: ``sac`` (= ``standard_ac``), ``mlac``, ``dyna_sac`` or ``dyna_mlac``.
+        algorithm: ``sac`` (= ``standard_ac``), ``mlac``, ``dyna_sac`` or ``dyna_mlac``; or one of
+            torchrl's deep baselines ``torchrl_soft_ac`` / ``torchrl_td3``
+            (:mod:`~dynamlac_torch.baselines`), whose ``overrides`` are
+            :class:`~dynamlac_torch.baselines.DeepRLParams` fields.
         setting: ``hard`` (±1.5 V, threshold −1700) or ``normal`` (±3 V, threshold −1000).
         episodes: learning episodes E ≥ 1.
         seeds: one seed per learner (B = len(seeds)).
@@ -60,7 +64,9 @@ class RunConfig:
             ``{"sim_actor_lr": 0.015, "sim_critic_lr": 0.1}``.
         reference_mode: every replayable artefact of the authors' code at once
             (:func:`~dynamlac_torch.params.reference_preset`); ``overrides`` apply after it.
-        dtype: ``float64`` (default) or ``float32``: the env's and every memory's dtype.
+        dtype: ``float64`` or ``float32``: the env's and every memory's dtype (None: the
+            algorithm's own, ``float64`` for the LLR learners, ``float32`` for the torchrl
+            baselines, whose networks are float32 only).
         env: ``pendulum_swingup`` (the paper's plant, ``setting`` picks its bound) or an env
             preset of :mod:`~dynamlac_torch.envs.presets` (e.g. ``gym:Pendulum-v1``), whose
             parameter changes apply before ``overrides``.
@@ -79,27 +85,25 @@ class RunConfig:
     stop_when_converged: bool = False
     planner_overrides: dict[str, Any] = field(default_factory=dict)
     reference_mode: bool = False
-    dtype: str = "float64"
+    dtype: str | None = None
     env: str = "pendulum_swingup"
 
     def __post_init__(self) -> None:
+        deep = canonical_deep_algorithm(self.algorithm)
+        if deep is not None:
+            self._check_deep(deep)
+            return
         preset = get_preset(self.algorithm)
         object.__setattr__(self, "algorithm", preset.name)
-        check_choice("setting", self.setting, tuple(SETTINGS))
-        check_int("episodes", self.episodes, 1)
-        seeds = tuple(int(s) for s in self.seeds)
-        if not seeds:
-            raise ValueError("seeds must hold at least one seed")
-        if any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
-            raise ValueError(f"seeds must be distinct integers >= 0, got {list(seeds)}")
-        object.__setattr__(self, "seeds", seeds)
+        if self.dtype is None:
+            object.__setattr__(self, "dtype", "float64")
+        self._check_common()
         if self.planning_steps is not None:
             if preset.planner is None:
                 raise ValueError(
                     f"planning_steps applies to the Dyna algorithms, not {preset.name}"
                 )
             check_int("planning_steps", self.planning_steps, 1)
-        check_int("rise_k", self.rise_k, 1)
         if self.planner_overrides and preset.planner is None:
             raise ValueError(f"planner_overrides apply to the Dyna algorithms, not {preset.name}")
         check_choice("dtype", self.dtype, ("float64", "float32"))
@@ -109,6 +113,44 @@ class RunConfig:
             raise TypeError(f"reference_mode must be a bool, got {self.reference_mode!r}")
         self.preset()  # validates the overrides (LearnerParams checks every field)
 
+    def _check_common(self) -> None:
+        check_choice("setting", self.setting, tuple(SETTINGS))
+        check_int("episodes", self.episodes, 1)
+        seeds = tuple(int(s) for s in self.seeds)
+        if not seeds:
+            raise ValueError("seeds must hold at least one seed")
+        if any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
+            raise ValueError(f"seeds must be distinct integers >= 0, got {list(seeds)}")
+        object.__setattr__(self, "seeds", seeds)
+        check_int("rise_k", self.rise_k, 1)
+
+    def _check_deep(self, algorithm: str) -> None:
+        object.__setattr__(self, "algorithm", algorithm)
+        self._check_common()
+        for name, value, default in (
+            ("planning_steps", self.planning_steps, None),
+            ("planner_overrides", self.planner_overrides, {}),
+            ("reference_mode", self.reference_mode, False),
+            ("env", self.env, PLANT),
+        ):
+            if value != default:
+                raise ValueError(
+                    f"{name} does not apply to {algorithm} (torchrl's deep baseline on the "
+                    f"paper's plant); got {value!r}"
+                )
+        if self.dtype is None:
+            object.__setattr__(self, "dtype", "float32")
+        if self.dtype != "float32":
+            raise ValueError(
+                f"dtype of {algorithm} must be 'float32' (float32 networks), got {self.dtype!r}"
+            )
+        self.preset()  # validates the overrides
+
+    @property
+    def is_deep(self) -> bool:
+        """True for torchrl's deep baselines (:data:`~dynamlac_torch.baselines.DEEP_ALGORITHMS`)."""
+        return self.algorithm in DEEP_ALGORITHMS
+
     @property
     def threshold(self) -> float:
         if self.env != PLANT:
@@ -116,6 +158,10 @@ class RunConfig:
         return THRESHOLDS[self.setting]
 
     def preset(self):
+        """The learner's parameters: an :class:`~dynamlac_torch.params.AlgorithmPreset`, or for
+        the torchrl baselines their :class:`~dynamlac_torch.baselines.DeepRLParams`."""
+        if self.is_deep:
+            return DeepRLParams.with_overrides(self.overrides)
         preset = get_preset(self.algorithm)
         if self.reference_mode:
             preset = reference_preset(preset)
@@ -145,7 +191,7 @@ class RunConfig:
         for name, default in (
             ("planner_overrides", {}),
             ("reference_mode", False),
-            ("dtype", "float64"),
+            ("dtype", "float32" if self.is_deep else "float64"),
             ("env", PLANT),
         ):
             if d[name] == default:
@@ -296,21 +342,10 @@ def run(
     if done is not None:
         return done
     ckpt_path = os.path.join(out_dir, "checkpoint.pt")
-    state = None
-    if os.path.exists(ckpt_path):
-        try:
-            # weights_only: the file may come from storage others write to, and nothing read
-            # back from it may run code (tensors, numbers, strings and containers only).
-            state = torch.load(ckpt_path, weights_only=True)
-            if state["config"] != config.to_dict():
-                raise ValueError("it holds another configuration")
-        except Exception as err:  # a corrupt checkpoint is recomputed, never used
-            warnings.warn(
-                f"ignoring checkpoint {ckpt_path!r} ({type(err).__name__}: {_first_line(err)}); "
-                "the run starts again",
-                stacklevel=2,
-            )
-            state = None
+    state = _load_checkpoint(ckpt_path, config)
+    if config.is_deep:
+        log = _run_logger(config, out_dir, state, logger, logger_name, logger_group, log_dir)
+        return _run_deep(config, out_dir, ckpt_path, state, on_episode, log)
     episodes_done = 0 if state is None else int(state["episodes_done"])
     wall_before = 0.0 if state is None else float(state["wall_time"])
     prev_curves = None if state is None else state["curves"]
@@ -318,17 +353,8 @@ def run(
     B = len(config.seeds)
     trainer: LLRActorCriticTrainer | None = None
     log = None
-    if logger is not None and remaining > 0:
-        # A resumed run continues its logger run (the logger's state is in the checkpoint).
-        log_state = None if state is None else state.get("logger")
-        log = EpisodeLogger(
-            make_logger(
-                logger, log_dir or out_dir, logger_name, group=logger_group, state=log_state
-            )
-        )
-        if log_state is None:
-            log.hparams(config.to_dict())
     if remaining > 0:
+        log = _run_logger(config, out_dir, state, logger, logger_name, logger_group, log_dir)
         common = dict(episodes=remaining, progress_bar=progress, dtype=getattr(torch, config.dtype))
         if config.stop_when_converged:
             # A resumed run's evaluator holds the whole curve, so the rule sees all of it.
@@ -400,6 +426,99 @@ def run(
     return summary
 
 
+def _load_checkpoint(ckpt_path: str, config: RunConfig) -> dict | None:
+    """The run's checkpoint, or None if absent, corrupt or of another configuration (then a
+    warning names the file: the run starts again)."""
+    if not os.path.exists(ckpt_path):
+        return None
+    try:
+        # weights_only: the file may come from storage others write to, and nothing read
+        # back from it may run code (tensors, numbers, strings and containers only).
+        state = torch.load(ckpt_path, weights_only=True)
+        if state["config"] != config.to_dict():
+            raise ValueError("it holds another configuration")
+    except Exception as err:  # a corrupt checkpoint is recomputed, never used
+        warnings.warn(
+            f"ignoring checkpoint {ckpt_path!r} ({type(err).__name__}: {_first_line(err)}); "
+            "the run starts again",
+            stacklevel=3,
+        )
+        return None
+    return state
+
+
+def _run_logger(config, out_dir, state, logger, name, group, log_dir) -> EpisodeLogger | None:
+    """The run's episode logger (None without ``logger``); a resumed run continues its logger
+    run (the logger's state is in the checkpoint)."""
+    if logger is None:
+        return None
+    log_state = None if state is None else state.get("logger")
+    log = EpisodeLogger(make_logger(logger, log_dir or out_dir, name, group=group, state=log_state))
+    if log_state is None:
+        log.hparams(config.to_dict())
+    return log
+
+
+def _run_deep(config, out_dir, ckpt_path, state, on_episode, log) -> dict:
+    """``run`` for torchrl's deep baselines: the learners one after another (each one process-
+    wide seeded agent; :func:`~dynamlac_torch.baselines.run_learner`), a checkpoint after every
+    learning episode holding the finished learners' curves and the current learner's full
+    training state (networks, optimisers, replay buffer, generator)."""
+    from ..baselines import run_learner
+
+    E = config.episodes
+    params = config.preset()
+    u_max = SETTINGS[config.setting]["u_max"]
+    curves: list[list[float]] = [] if state is None else [list(c) for c in state["finished"]]
+    walls: list[float] = [] if state is None else list(state["learner_wall_s"])
+    current = None if state is None else state["current"]
+    for b in range(len(curves), len(config.seeds)):
+        wall_before = 0.0 if current is None else float(current["wall_time"])
+        t0 = time.time()
+
+        def save(e: int, ret: float, snapshot, b=b, wall_before=wall_before, t0=t0) -> None:
+            wall = wall_before + time.time() - t0
+            if log is not None:
+                log.learner_episode(b, e, ret)
+            atomic_torch_save(
+                {
+                    "finished": curves,
+                    "learner_wall_s": walls,
+                    "current": {**snapshot(), "wall_time": wall},
+                    "config": config.to_dict(),
+                    "logger": None if log is None else log.state_dict(),
+                },
+                ckpt_path,
+            )
+            _test_exit_after_checkpoint()
+            if on_episode is not None:
+                on_episode(b * E + e)
+
+        curve = run_learner(
+            config.algorithm,
+            params,
+            u_max=u_max,
+            seed=config.seeds[b],
+            episodes=E,
+            state=current,
+            on_episode=save,
+        )
+        curves.append(curve)
+        walls.append(wall_before + time.time() - t0)
+        current = None
+    summary = write_results(
+        out_dir,
+        config,
+        torch.tensor(curves, dtype=torch.float64),
+        sum(walls),
+        extra={"learner_wall_s": walls},
+    )
+    if log is not None:
+        log.summary(summary)
+        log.logger.close()
+    return summary
+
+
 def write_results(
     out_dir: str,
     config: RunConfig,
@@ -407,10 +526,12 @@ def write_results(
     wall_time_s: float,
     planning: dict | None = None,
     shards: int | None = None,
+    extra: dict | None = None,
 ) -> dict:
     """Write a finished run's ``curves.csv`` and then its ``summary.json`` (the summary last, so a
     half-written run is never taken for a finished one); returns the summary. ``shards``: the
-    number of shards a merged cell was run in (recorded; absent for an unsharded run)."""
+    number of shards a merged cell was run in (recorded; absent for an unsharded run);
+    ``extra``: further summary fields (the torchrl baselines' ``learner_wall_s``)."""
     summary = {
         "config": config.to_dict(),
         "episodes_done": int(curves.shape[1]),
@@ -422,6 +543,8 @@ def write_results(
         summary["planning"] = planning
     if shards is not None:
         summary["shards"] = shards
+    if extra:
+        summary.update(extra)
     text = curves_csv(curves, config.seeds)
     summary["curves_sha256"] = hashlib.sha256(text.encode()).hexdigest()
     atomic_write_text(os.path.join(out_dir, "curves.csv"), text)

@@ -27,6 +27,11 @@ def load_learner(run_dir: str) -> tuple[ActorCriticLearner, RunConfig]:
     """Rebuild the learners of a run directory from its config and latest checkpoint."""
     with open(os.path.join(run_dir, "config.json")) as f:
         config = RunConfig.from_dict(json.load(f))
+    if config.is_deep:
+        raise ValueError(
+            f"{run_dir!r} holds {config.algorithm}, a torchrl baseline: `dynamlac show` draws "
+            "the LLR learners' memories only"
+        )
     path = os.path.join(run_dir, "checkpoint.pt")
     if not os.path.exists(path):
         raise FileNotFoundError(f"{run_dir!r} has no checkpoint.pt; run `dynamlac train` first")

@@ -77,7 +77,8 @@ def run_sweep(
     """Run (or finish) every cell of ``figure`` and write the table, report and figures.
 
     Args:
-        figure: ``fig2a``, ``fig2b`` or ``fig3`` (the report's and figure's layout).
+        figure: ``fig2a``, ``fig2b``, ``fig3`` or ``baselines`` (torchrl's deep baselines;
+            the report's and figure's layout).
         out: sweep directory.
         preset: ``quick`` or ``full`` (spec §13.5 budgets).
         seeds: learners per cell; learner i of every cell gets seed seed0 + i.
@@ -129,18 +130,19 @@ def run_sweep(
         d = os.path.join(out, "cells", cell.name)
         if load_summary(d) is not None:
             continue
-        if shard_seeds is None or shard_seeds >= len(seed_list):
-            tasks.append(Task(cell.name, cell_config(cell, seed_list).to_dict(), d))
+        cell_seeds = cell.seeds(seed_list)
+        if shard_seeds is None or shard_seeds >= len(cell_seeds):
+            tasks.append(Task(cell.name, cell_config(cell, cell_seeds).to_dict(), d))
             continue
         shard_dirs = []
-        for k in range(0, len(seed_list), shard_seeds):
-            chunk = seed_list[k : k + shard_seeds]
+        for k in range(0, len(cell_seeds), shard_seeds):
+            chunk = cell_seeds[k : k + shard_seeds]
             sd = os.path.join(d, "shards", f"seeds_{chunk[0]}-{chunk[-1]}")
             shard_dirs.append(sd)
             if load_summary(sd) is None:
                 name = f"{cell.name} seeds {chunk[0]}-{chunk[-1]}"
                 tasks.append(Task(name, cell_config(cell, chunk).to_dict(), sd))
-        sharded[cell.name] = (d, cell_config(cell, seed_list), shard_dirs)
+        sharded[cell.name] = (d, cell_config(cell, cell_seeds), shard_dirs)
     group = os.path.basename(os.path.abspath(out))
     t0 = time.time()
     bar = None

@@ -1,0 +1,48 @@
+"""The torchrl baselines' sensitivity check (issue 17, docs/comparison.rst).
+
+    python docs/results/baselines_sensitivity/run.py [--episodes 100] [--seeds 8] [--jobs 2]
+
+Every combination of γ ∈ {0.97, 0.99}, updates per env step ∈ {1, 4} and random warm-up frames
+∈ {0, 1000}, for both torchrl algorithms, hard setting, seeds 2000… (none of the cells' seeds),
+the rest at torchrl's published settings. Cells are named by their setting (``g97_u4_w1000``);
+the sweep's report.md holds one row per cell. Resumable like any sweep.
+"""
+
+import argparse
+import itertools
+import os
+
+from dynamlac_torch.experiments import run_sweep
+from dynamlac_torch.experiments.grids import BASELINE_ALGORITHMS, Cell
+
+GAMMAS = (0.97, 0.99)
+UPDATES = (1, 4)
+WARMUP = (0, 1000)
+SEED0 = 2000
+
+
+def cells(episodes: int) -> list[Cell]:
+    out = []
+    for algo, g, u, w in itertools.product(BASELINE_ALGORITHMS, GAMMAS, UPDATES, WARMUP):
+        over = (("gamma", g), ("updates_per_step", u), ("warmup_frames", w))
+        tag = f"g{round(g * 100)}_u{u}_w{w}"
+        out.append(Cell("baselines", algo, "hard", episodes, None, over, tag=tag))
+    return out
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--seeds", type=int, default=8)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--out", default=os.path.dirname(os.path.abspath(__file__)))
+    args = parser.parse_args()
+    run_sweep(
+        "baselines",
+        args.out,
+        preset="sensitivity",
+        seeds=args.seeds,
+        seed0=SEED0,
+        jobs=args.jobs,
+        cells=cells(args.episodes),
+    )
