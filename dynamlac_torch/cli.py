@@ -87,6 +87,7 @@ def _train(args: argparse.Namespace) -> int:
         stop_when_converged=args.stop_when_converged,
         reference_mode=args.reference_mode,
         dtype=args.dtype,
+        param_set=args.params.replace("-", "_"),
         env=args.env,
     )
     bar = None
@@ -278,6 +279,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--reference-mode",
         action="store_true",
         help="replay every artefact of the authors' code at once (docs/implementation.rst)",
+    )
+    tr.add_argument(
+        "--params",
+        default="table1",
+        choices=("table1", "fig2b-files"),
+        help="parameter set: table1 (the paper's Table I, default) or fig2b-files (the rates "
+        "the authors' ±3 V result files were made with: SAC 0.005/0.1, MLAC 0.02/0.1, Dyna "
+        "0.03/0.1 with simulated rates halved, model k 9)",
     )
     tr.add_argument(
         "--dtype",

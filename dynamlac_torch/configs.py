@@ -49,6 +49,7 @@ from .params import (
     AlgorithmPreset,
     LearnerParams,
     PlannerParams,
+    fig2b_files_preset,
     get_preset,
 )
 from .trainers import LLRActorCriticTrainer
@@ -221,12 +222,15 @@ def make_llr_trainer(
 def register_configs(cs: ConfigStore | None = None) -> None:
     """Store this package's nodes in torchrl's groups (done once at import)."""
     cs = cs or ConfigStore.instance()
-    for name, preset in (
+    presets = [
         ("standard_ac", SAC),
         ("mlac", MLAC),
         ("dyna_standard_ac", DYNA_SAC),
         ("dyna_mlac", DYNA_MLAC),
-    ):
+    ]
+    # The same four with the rates of the authors' ±3 V result files (``trainer=mlac_fig2b_files``).
+    presets += [(f"{name}_fig2b_files", fig2b_files_preset(p)) for name, p in presets]
+    for name, preset in presets:
         node = LLRActorCriticTrainerConfig(
             rule=preset.rule,
             learner=_node(LearnerParamsConfig, preset.learner),

@@ -230,6 +230,41 @@ def _single(x: float) -> float:
     return struct.unpack("f", struct.pack("f", x))[0]
 
 
+#: Named parameter sets (``RunConfig.param_set``, ``dynamlac train --params``): ``table1``, the
+#: paper's Table I (the default), and ``fig2b_files``, the rates the authors' ±3 V result files
+#: were made with (:func:`fig2b_files_preset`).
+PARAM_SETS = ("table1", "fig2b_files")
+
+#: (α_a, α_c) of the authors' ±3 V result files per algorithm (spec §14.4).
+FIG2B_FILES_RATES = {
+    "sac": (0.005, 0.1),
+    "mlac": (0.02, 0.1),
+    "dyna_sac": (0.03, 0.1),
+    "dyna_mlac": (0.03, 0.1),
+}
+
+
+def fig2b_files_preset(preset: AlgorithmPreset) -> AlgorithmPreset:
+    """``preset`` with the learning rates the authors' ±3 V (Fig. 2b) result files were made
+    with, which differ from Table I (spec §14.4): SAC α_a 0.005 / α_c 0.1, MLAC 0.02 / 0.1,
+    Dyna-SAC and Dyna-MLAC 0.03 / 0.1 with the simulated rates halved (0.015 / 0.05), and a
+    process-model k of 9 wherever a model is used."""
+    actor_lr, critic_lr = FIG2B_FILES_RATES[preset.name]
+    changes: dict = dict(actor_lr=actor_lr, critic_lr=critic_lr)
+    if preset.uses_model:
+        changes["model_k"] = 9
+    planner = preset.planner
+    if planner is not None:
+        planner = replace(planner, sim_actor_lr=actor_lr / 2, sim_critic_lr=critic_lr / 2)
+    return replace(preset, learner=replace(preset.learner, **changes), planner=planner)
+
+
+def param_set_preset(preset: AlgorithmPreset, param_set: str) -> AlgorithmPreset:
+    """``preset`` under the named parameter set of :data:`PARAM_SETS`."""
+    check_choice("param_set", param_set, PARAM_SETS)
+    return preset if param_set == "table1" else fig2b_files_preset(preset)
+
+
 def reference_preset(preset: AlgorithmPreset) -> AlgorithmPreset:
     """``preset`` with every artefact of the authors' code that the package can replay switched
     on at once (``reference_mode``; spec §15, docs/implementation.rst):

@@ -154,7 +154,8 @@ class Cell:
 
     ``max_seeds`` caps the cell's learners below the sweep's seed count (the baselines' normal
     setting runs 16 of the sweep's 32); None runs them all. ``tag`` ends the cell's name, to tell
-    apart cells that differ only in their overrides (a sensitivity check)."""
+    apart cells that differ only in their overrides (a sensitivity check). ``param_set`` names a
+    parameter set of :data:`~dynamlac_torch.params.PARAM_SETS` (None: Table I)."""
 
     figure: str
     algorithm: str
@@ -166,11 +167,12 @@ class Cell:
     memory: int | None = None
     max_seeds: int | None = None
     tag: str | None = None
+    param_set: str | None = None
 
     def to_dict(self) -> dict:
         d = asdict(self)
         d["overrides"] = [list(o) for o in self.overrides]
-        for name in ("max_seeds", "tag"):
+        for name in ("max_seeds", "tag", "param_set"):
             if d[name] is None:
                 del d[name]  # the sweep.json of every earlier sweep still matches
         return d
@@ -207,18 +209,32 @@ def figure_cells(figure: str, preset: str = "quick") -> list[Cell]:
     return FIGURES[figure](preset)
 
 
+#: The parameter set each figure's cells run with: Fig. 2b like the authors' ±3 V files
+#: (spec §14.4), the others Table I.
+FIGURE_PARAM_SETS = {"fig2b": "fig2b_files"}
+
+
 def _fig2(setting: str, figure: str, preset: str) -> list[Cell]:
+    ps = FIGURE_PARAM_SETS.get(figure)
     if preset == "full":
-        cells = [Cell(figure, a, setting, NON_DYNA_EPISODES) for a in ("sac", "mlac")]
+        cells = [Cell(figure, a, setting, NON_DYNA_EPISODES, param_set=ps) for a in ("sac", "mlac")]
+        if ps is not None:  # and the two rules with Table I's rates beside them
+            cells += [
+                Cell(figure, a, setting, NON_DYNA_EPISODES, tag="table1") for a in ("sac", "mlac")
+            ]
         for algo in ("dyna_sac", "dyna_mlac"):
             for P in P_GRID:
-                cells.append(Cell(figure, algo, setting, BUDGETS[(setting, algo)][P], P))
+                budget = BUDGETS[(setting, algo)][P]
+                cells.append(Cell(figure, algo, setting, budget, P, param_set=ps))
         return cells
     # Quick: the shape of the trade-off in minutes — the two rules without planning and the
     # Dyna variants at 4 and 16 planning updates per step, with short budgets.
-    cells = [Cell(figure, a, setting, 40) for a in ("sac", "mlac")]
+    cells = [Cell(figure, a, setting, 40, param_set=ps) for a in ("sac", "mlac")]
     for algo in ("dyna_sac", "dyna_mlac"):
-        cells += [Cell(figure, algo, setting, 40, 4), Cell(figure, algo, setting, 30, 16)]
+        cells += [
+            Cell(figure, algo, setting, 40, 4, param_set=ps),
+            Cell(figure, algo, setting, 30, 16, param_set=ps),
+        ]
     return cells
 
 

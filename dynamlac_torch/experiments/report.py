@@ -43,8 +43,12 @@ def end_performance(curves) -> tuple[float, float | None, int]:
 
 
 def cell_mode(summary: dict) -> str:
-    """``reference`` for a run in the authors' code's mode, else ``default``."""
-    return "reference" if summary["config"].get("reference_mode") else "default"
+    """``reference`` for a run in the authors' code's mode, else ``default``; a parameter set
+    other than Table I follows in brackets (``default (fig2b_files)``)."""
+    config = summary["config"]
+    mode = "reference" if config.get("reference_mode") else "default"
+    param_set = config.get("param_set", "table1")
+    return mode if param_set == "table1" else f"{mode} ({param_set})"
 
 
 def _cell_name(d: dict) -> str:

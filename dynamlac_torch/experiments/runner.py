@@ -32,7 +32,7 @@ from torchrl.trainers import Trainer, TrainerHookBase
 from .._validation import check_choice, check_int
 from ..baselines import DEEP_ALGORITHMS, DeepRLParams, canonical_deep_algorithm
 from ..envs.presets import get_env_preset
-from ..params import get_preset, reference_preset
+from ..params import PARAM_SETS, get_preset, param_set_preset, reference_preset
 from ..trainers import SETTINGS, LLRActorCriticTrainer, converged_rule, make_trainer
 from ..trainers.trainer import make_env_trainer
 from .files import atomic_torch_save, atomic_write_text
@@ -70,6 +70,10 @@ class RunConfig:
         env: ``pendulum_swingup`` (the paper's plant, ``setting`` picks its bound) or an env
             preset of :mod:`~dynamlac_torch.envs.presets` (e.g. ``gym:Pendulum-v1``), whose
             parameter changes apply before ``overrides``.
+        param_set: ``table1`` (the paper's Table I, default) or ``fig2b_files`` (the rates the
+            authors' ±3 V result files were made with,
+            :func:`~dynamlac_torch.params.fig2b_files_preset`), applied after
+            ``reference_mode`` and before ``overrides``.
         rise_k: window of the k_in_a_row rule.
         stop_when_converged: stop once every learner met both rules (spec §13.5); rise
             times are unaffected, later curve values are absent.
@@ -87,6 +91,7 @@ class RunConfig:
     reference_mode: bool = False
     dtype: str | None = None
     env: str = "pendulum_swingup"
+    param_set: str = "table1"
 
     def __post_init__(self) -> None:
         deep = canonical_deep_algorithm(self.algorithm)
@@ -107,6 +112,7 @@ class RunConfig:
         if self.planner_overrides and preset.planner is None:
             raise ValueError(f"planner_overrides apply to the Dyna algorithms, not {preset.name}")
         check_choice("dtype", self.dtype, ("float64", "float32"))
+        check_choice("param_set", self.param_set, PARAM_SETS)
         if self.env != PLANT:
             get_env_preset(self.env)  # a clear error for an unknown env
         if not isinstance(self.reference_mode, bool):
@@ -132,6 +138,7 @@ class RunConfig:
             ("planner_overrides", self.planner_overrides, {}),
             ("reference_mode", self.reference_mode, False),
             ("env", self.env, PLANT),
+            ("param_set", self.param_set, "table1"),
         ):
             if value != default:
                 raise ValueError(
@@ -165,6 +172,7 @@ class RunConfig:
         preset = get_preset(self.algorithm)
         if self.reference_mode:
             preset = reference_preset(preset)
+        preset = param_set_preset(preset, self.param_set)
         if self.env != PLANT:
             preset = get_env_preset(self.env).apply(preset)
         if self.overrides:
@@ -193,6 +201,7 @@ class RunConfig:
             ("reference_mode", False),
             ("dtype", "float32" if self.is_deep else "float64"),
             ("env", PLANT),
+            ("param_set", "table1"),
         ):
             if d[name] == default:
                 del d[name]

@@ -41,6 +41,7 @@ def cell_config(cell: Cell, seeds: list[int]) -> RunConfig:
         tuple(seeds),
         cell.planning_steps,
         dict(cell.overrides),
+        param_set=cell.param_set or "table1",
     )
 
 
