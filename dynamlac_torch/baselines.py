@@ -193,6 +193,16 @@ class ObservationFeatures(nn.Module):
         return torch.cat([theta.cos(), theta.sin(), omega / self.omega_bound], dim=-1)
 
 
+def _mlp(in_features: int, out_features: int, hidden: tuple[int, ...]) -> MLP:
+    """torchrl's MLP with ReLU hidden layers of the given widths (torchrl's scripts' choice)."""
+    return MLP(
+        in_features=in_features,
+        out_features=out_features,
+        num_cells=list(hidden),
+        activation_class=nn.ReLU,
+    )
+
+
 class QNetwork(nn.Module):
     """Q(s, a) [..., 1] from an observation [..., 2] and an action [..., 1] in volts (scaled by
     1/u_max so that both settings see actions in [−1, 1])."""
@@ -201,12 +211,7 @@ class QNetwork(nn.Module):
         super().__init__()
         self.features = features
         self.u_max = u_max
-        self.mlp = MLP(
-            in_features=features.out_features + 1,
-            out_features=1,
-            num_cells=list(hidden),
-            activation_class=nn.ReLU,
-        )
+        self.mlp = _mlp(features.out_features + 1, 1, hidden)
 
     def forward(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return self.mlp(torch.cat([self.features(observation), action / self.u_max], dim=-1))
@@ -243,16 +248,10 @@ class DeepActorCritic(nn.Module):
         u_max = float(env.u_max)
         spec = env.action_spec_unbatched
         features = ObservationFeatures(params.features, float(env.observation_high[1]))
-        hidden = list(params.hidden)
         if algo == "torchrl_soft_ac":
             net = nn.Sequential(
                 features,
-                MLP(
-                    in_features=features.out_features,
-                    out_features=2,
-                    num_cells=hidden,
-                    activation_class=nn.ReLU,
-                ),
+                _mlp(features.out_features, 2, params.hidden),  # loc and scale
                 NormalParamExtractor(scale_lb=params.scale_lb),
             )
             self.actor = ProbabilisticActor(
@@ -266,15 +265,7 @@ class DeepActorCritic(nn.Module):
             )
             self.explore = self.actor
         else:
-            net = nn.Sequential(
-                features,
-                MLP(
-                    in_features=features.out_features,
-                    out_features=1,
-                    num_cells=hidden,
-                    activation_class=nn.ReLU,
-                ),
-            )
+            net = nn.Sequential(features, _mlp(features.out_features, 1, params.hidden))
             self.actor = TensorDictSequential(
                 TensorDictModule(net, in_keys=["observation"], out_keys=["param"]),
                 TanhModule(in_keys=["param"], out_keys=["action"], spec=spec),
