@@ -389,7 +389,9 @@ def _buffer_contents(rb: TensorDictReplayBuffer) -> dict[str, torch.Tensor]:
     """The stored transitions as a flat dict of tensors (loadable with ``weights_only``)."""
     if len(rb) == 0:
         return {}
-    return dict(rb[: len(rb)].flatten_keys(".").items())
+    # A copy: the slice is a view of the storage's whole preallocated capacity, which
+    # torch.save would otherwise write out in full.
+    return dict(rb[: len(rb)].clone().flatten_keys(".").items())
 
 
 def _restore_buffer(rb: TensorDictReplayBuffer, contents: dict[str, torch.Tensor]) -> None:

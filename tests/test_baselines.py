@@ -115,6 +115,9 @@ def test_tiny_run_writes_results_and_resumes_bit_for_bit(algorithm, tmp_path):
     run_interrupted(config, part, after=2)
     run_interrupted(config, part, after=4)
     assert not os.path.exists(os.path.join(part, "summary.json"))
+    # The checkpoint holds the stored transitions, not the buffer's preallocated capacity
+    # (10⁶ transitions, tens of MB).
+    assert os.path.getsize(os.path.join(part, "checkpoint.pt")) < 2_000_000
     resumed = run(config, part)
     assert resumed["curves_sha256"] == full["curves_sha256"]
     # Learners are independent of each other: learner 1 alone equals learner 1 of the pair.
