@@ -10,6 +10,10 @@
   planning counts.
 
 Rerunning on the same directory resumes from the checkpoint (or returns the finished summary).
+
+torchrl's deep baselines (``torchrl_soft_ac``, ``torchrl_td3``) write the same files; their
+learners train one after another, their checkpoint holds the finished learners' curves and the
+current learner's full training state, and their summary adds ``learner_wall_s`` [B].
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ import math
 import os
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
@@ -456,7 +460,15 @@ def _load_checkpoint(ckpt_path: str, config: RunConfig) -> dict | None:
     return state
 
 
-def _run_logger(config, out_dir, state, logger, name, group, log_dir) -> EpisodeLogger | None:
+def _run_logger(
+    config: RunConfig,
+    out_dir: str,
+    state: dict | None,
+    logger: str | None,
+    name: str,
+    group: str | None,
+    log_dir: str | None,
+) -> EpisodeLogger | None:
     """The run's episode logger (None without ``logger``); a resumed run continues its logger
     run (the logger's state is in the checkpoint)."""
     if logger is None:
@@ -468,7 +480,14 @@ def _run_logger(config, out_dir, state, logger, name, group, log_dir) -> Episode
     return log
 
 
-def _run_deep(config, out_dir, ckpt_path, state, on_episode, log) -> dict:
+def _run_deep(
+    config: RunConfig,
+    out_dir: str,
+    ckpt_path: str,
+    state: dict | None,
+    on_episode: Callable[[int], None] | None,
+    log: EpisodeLogger | None,
+) -> dict:
     """``run`` for torchrl's deep baselines: the learners one after another (each one process-
     wide seeded agent; :func:`~dynamlac_torch.baselines.run_learner`), a checkpoint after every
     learning episode holding the finished learners' curves and the current learner's full
