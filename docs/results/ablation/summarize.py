@@ -6,7 +6,11 @@ committed ``docs/results/ablation/<arm>/curves.csv``. For every arm it writes
 ``docs/results/ablation/<arm>/curves.csv`` (per-learner greedy returns of the episodes run)
 and then ``table.rst``: learners that reach −1700 (``first_above``) within the episodes run,
 their mean rise time [95% CI], Fisher exact p against the default cell's count over the same
-episodes (seeds 0–31, ``docs/results/fig2a``) and against the paper's count (full budget).
+episodes (seeds 0–31, ``docs/results/fig2a``), against the authors' Java agent on our plant
+(issue 21's measurement, where there is one) and against the paper's count (full budget).
+
+An arm's second half (seeds 1016–1031) runs as ``<arm>_b`` (``arms.py <arm> OUT 1016-1031``);
+when both halves have run the full budget, the table adds a row of all 32 learners.
 """
 
 import os
@@ -23,6 +27,9 @@ from dynamlac_torch.experiments.stats import cell_stats, first_above, fisher_exa
 HERE = os.path.dirname(os.path.abspath(__file__))
 FIG2A = os.path.join(HERE, "..", "fig2a", "cells")
 SEEDS = tuple(range(1000, 1016))
+SEEDS_B = tuple(range(1016, 1032))
+#: The authors' Java agent (the repository's HEAD) on our plant: (converged, runs).
+JAVA = {("dyna_sac", 128): (19, 32), ("dyna_sac", 512): (11, 16)}
 ORDER = (
     "dyna_sac_P128_reference",
     "dyna_sac_P128_stale_tree",
@@ -31,8 +38,32 @@ ORDER = (
     "dyna_mlac_P128_before_planning",
     "dyna_mlac_P128_reference",
     "dyna_sac_P512_halved",
+    "dyna_sac_P512_halved_b",
 )
 BUDGET = {128: 50, 512: 30}
+
+
+def _row(label: str, what: str, algo: str, P: int, c: torch.Tensor) -> tuple[str, ...]:
+    B, E = c.shape
+    st = cell_stats([first_above(r.tolist(), -1700.0) for r in c])
+    base = read_curves(os.path.join(FIG2A, f"{algo}_hard_P{P}"))[:, :E]
+    base_conv = int((base >= -1700).any(1).sum())
+    paper = PAPER_FIG2["hard"][algo][P]
+    n = st.n_converged
+    mean = "–" if st.mean is None else f"{st.mean:.1f}"
+    if st.ci_low is not None:
+        mean += f" [{st.ci_low:.1f}, {st.ci_high:.1f}]"
+    java = JAVA.get((algo, P))
+    return (
+        label,
+        what,
+        f"{E} of {BUDGET[P]}",
+        f"{n}/{B}",
+        mean,
+        f"{base_conv}/32, p = {fisher_exact_p(n, B, base_conv, 32):.2g}",
+        "–" if java is None else f"{java[0]}/{java[1]}, p = {fisher_exact_p(n, B, *java):.2g}",
+        f"{paper[0]}/{paper[1]}, p = {fisher_exact_p(n, B, paper[0], paper[1]):.2g}",
+    )
 
 
 def arm_curves(d: str, arm: str) -> torch.Tensor | None:
@@ -52,36 +83,26 @@ def arm_curves(d: str, arm: str) -> torch.Tensor | None:
 
 def main(runs: str) -> None:
     rows = []
+    halves: dict[str, torch.Tensor] = {}
     for arm in ORDER:
         c = arm_curves(os.path.join(runs, arm), arm)
         if c is None or c.shape[1] == 0:
             continue
-        algo, p_txt = arm.split("_P")
-        P, what = int(p_txt.split("_", 1)[0]), p_txt.split("_", 1)[1]
-        algo = algo  # dyna_sac / dyna_mlac
+        second = arm.endswith("_b")
+        name = arm[:-2] if second else arm
+        algo, p_txt = name.split("_P")
+        P, what = int(p_txt.split("_", 1)[0]), p_txt.split("_", 1)[1].replace("_", " ")
         out = os.path.join(HERE, arm)
         os.makedirs(out, exist_ok=True)
-        atomic_write_text(os.path.join(out, "curves.csv"), curves_csv(c, SEEDS))
-        E = c.shape[1]
-        st = cell_stats([first_above(r.tolist(), -1700.0) for r in c])
-        base = read_curves(os.path.join(FIG2A, f"{algo}_hard_P{P}"))[:, :E]
-        base_conv = int((base >= -1700).any(1).sum())
-        paper = PAPER_FIG2["hard"][algo][P]
-        n = st.n_converged
-        mean = "–" if st.mean is None else f"{st.mean:.1f}"
-        if st.ci_low is not None:
-            mean += f" [{st.ci_low:.1f}, {st.ci_high:.1f}]"
-        rows.append(
-            (
-                f"{algo} P = {P}",
-                what.replace("_", " "),
-                f"{E} of {BUDGET[P]}",
-                f"{n}/16",
-                mean,
-                f"{base_conv}/32, p = {fisher_exact_p(n, 16, base_conv, 32):.2g}",
-                f"{paper[0]}/{paper[1]}, p = {fisher_exact_p(n, 16, paper[0], paper[1]):.2g}",
-            )
+        atomic_write_text(
+            os.path.join(out, "curves.csv"), curves_csv(c, SEEDS_B if second else SEEDS)
         )
+        label = f"{algo} P = {P}"
+        rows.append(_row(label, what + (", seeds 1016–1031" if second else ""), algo, P, c))
+        if second and name in halves and c.shape[1] == halves[name].shape[1] == BUDGET[P]:
+            both = torch.cat([halves[name], c])
+            rows.append(_row(label, what + ", all 32", algo, P, both))
+        halves[arm] = c
     head = (
         "cell",
         "arm",
@@ -89,6 +110,7 @@ def main(runs: str) -> None:
         "converged",
         "rise time",
         "default, same episodes",
+        "Java agent, our plant",
         "paper (full budget)",
     )
     text = rst_table(head, rows)
