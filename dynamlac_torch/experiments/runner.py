@@ -104,8 +104,6 @@ class RunConfig:
             return
         preset = get_preset(self.algorithm)
         object.__setattr__(self, "algorithm", preset.name)
-        if self.dtype is None:
-            object.__setattr__(self, "dtype", "float64")
         self._check_common()
         if self.planning_steps is not None:
             if preset.planner is None:
@@ -133,6 +131,8 @@ class RunConfig:
             raise ValueError(f"seeds must be distinct integers >= 0, got {list(seeds)}")
         object.__setattr__(self, "seeds", seeds)
         check_int("rise_k", self.rise_k, 1)
+        if self.dtype is None:
+            object.__setattr__(self, "dtype", self.default_dtype)
 
     def _check_deep(self, algorithm: str) -> None:
         object.__setattr__(self, "algorithm", algorithm)
@@ -149,8 +149,6 @@ class RunConfig:
                     f"{name} does not apply to {algorithm} (torchrl's deep baseline on the "
                     f"paper's plant); got {value!r}"
                 )
-        if self.dtype is None:
-            object.__setattr__(self, "dtype", "float32")
         if self.dtype != "float32":
             raise ValueError(
                 f"dtype of {algorithm} must be 'float32' (float32 networks), got {self.dtype!r}"
@@ -161,6 +159,11 @@ class RunConfig:
     def is_deep(self) -> bool:
         """True for torchrl's deep baselines (:data:`~dynamlac_torch.baselines.DEEP_ALGORITHMS`)."""
         return self.algorithm in DEEP_ALGORITHMS
+
+    @property
+    def default_dtype(self) -> str:
+        """The algorithm's own dtype: float32 for torchrl's baselines, float64 for the LLR ones."""
+        return "float32" if self.is_deep else "float64"
 
     @property
     def threshold(self) -> float:
@@ -203,7 +206,7 @@ class RunConfig:
         for name, default in (
             ("planner_overrides", {}),
             ("reference_mode", False),
-            ("dtype", "float32" if self.is_deep else "float64"),
+            ("dtype", self.default_dtype),
             ("env", PLANT),
             ("param_set", "table1"),
         ):
