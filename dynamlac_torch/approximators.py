@@ -52,6 +52,7 @@ def memory_for(
         ridge=params.ridge,
         weighting=weighting,
         smoothing=params.smoothing,
+        smoothing_solver=params.smoothing_solver,
         min_samples_factor=params.min_samples_factor,
         dtype=dtype,
         device=device,

@@ -33,6 +33,7 @@ __all__ = ["LLR", "LLRQuery"]
 
 WEIGHTINGS = ("uniform", "gaussian")
 SMOOTHINGS = ("simultaneous", "sequential")
+SMOOTHING_SOLVERS = ("loop", "triangular")
 SEARCHES = ("exact", "reference_tree")
 
 
@@ -123,6 +124,13 @@ class LLR(nn.Module):
         weighting: ``"uniform"`` (LLR: actor, critic) or ``"gaussian"`` (LWR: process model,
             w_i = √exp(−(d_i/h)²), h = max d_i + ``bandwidth_offset``).
         smoothing: ``"simultaneous"`` (default) or ``"sequential"`` neighbour smoothing on insert.
+        smoothing_solver: how ``"sequential"`` smoothing is computed. ``"loop"`` (default): k
+            refits one after another, each on the outputs the previous ones wrote.
+            ``"triangular"``: the same recurrence solved at once — every refit is linear in
+            the k outputs (its row of the hat matrix H), so the in-place order makes the new
+            outputs y' solve (I − L)·y' = (H − L)·y with L the strictly lower part of H in
+            processing order; one batched fit and one triangular solve instead of k fits.
+            Equal to the loop up to rounding (not bit for bit), several times cheaper.
         bandwidth_offset: > 0, added to the largest neighbour distance for the Gaussian bandwidth.
         min_samples_factor: a memory answers only when count > factor·n (default 4).
         search: ``"exact"`` (default: brute force over the current rows) or
@@ -158,6 +166,7 @@ class LLR(nn.Module):
         ridge: float = 1e-6,
         weighting: str = "uniform",
         smoothing: str = "simultaneous",
+        smoothing_solver: str = "loop",
         bandwidth_offset: float = 0.01,
         min_samples_factor: int = 4,
         search: str = "exact",
@@ -178,6 +187,14 @@ class LLR(nn.Module):
         self.ridge = check_nonnegative("ridge", ridge)
         self.weighting = check_choice("weighting", weighting, WEIGHTINGS)
         self.smoothing = check_choice("smoothing", smoothing, SMOOTHINGS)
+        self.smoothing_solver = check_choice(
+            "smoothing_solver", smoothing_solver, SMOOTHING_SOLVERS
+        )
+        if smoothing_solver != "loop" and smoothing != "sequential":
+            raise ValueError(
+                f"smoothing_solver={smoothing_solver!r} applies to smoothing='sequential' only, "
+                f"got smoothing={smoothing!r}"
+            )
         self.bandwidth_offset = check_positive("bandwidth_offset", bandwidth_offset)
         self.min_samples_factor = check_int("min_samples_factor", min_samples_factor, 0)
         self.search = check_choice("search", search, SEARCHES)
@@ -205,6 +222,11 @@ class LLR(nn.Module):
         return (
             f"B={self.batch_size}, N={self.capacity}, n={self.in_dim}, l={self.out_dim}, "
             f"k={self.k}, weighting={self.weighting!r}, smoothing={self.smoothing!r}"
+            + (
+                f", smoothing_solver={self.smoothing_solver!r}"
+                if self.smoothing_solver != "loop"
+                else ""
+            )
             + (
                 f", search='reference_tree', tree_rebuild_every={self.tree_rebuild_every}"
                 if self.search == "reference_tree"
@@ -586,14 +608,14 @@ class LLR(nn.Module):
         blocks = self._blocks(xk.shape[:-2], xk.shape[-2], xk.device)
         return ops.ridge_fit(xk, yk, w, self.ridge, blocks=blocks)
 
-    def _blocks(self, lead: tuple, rows: int, device) -> tuple:
-        """Cached :func:`~dynamlac_torch.llr_ops.fit_blocks` for leading shape ``lead``."""
-        key = ("blocks", tuple(lead), rows, device)
+    def _blocks(self, lead: tuple, rows: int, device, out_dim: int | None = None) -> tuple:
+        """Cached :func:`~dynamlac_torch.llr_ops.fit_blocks` for leading shape ``lead`` (and
+        ``out_dim`` targets, default ℓ)."""
+        l = self.out_dim if out_dim is None else out_dim
+        key = ("blocks", tuple(lead), rows, device, l)
         t = self._consts.get(key)
         if t is None:
-            t = ops.fit_blocks(
-                tuple(lead), rows, self.in_dim, self.out_dim, self.ridge, self.dtype, device
-            )
+            t = ops.fit_blocks(tuple(lead), rows, self.in_dim, l, self.ridge, self.dtype, device)
             if math.prod(lead) <= 4096:  # keep the cache small (grids of queries are not cached)
                 self._consts[key] = t
         return t
@@ -653,6 +675,10 @@ class LLR(nn.Module):
         order = torch.where(vt, idx, torch.full_like(idx, big)).argsort(dim=-1)
         idx_s = idx.gather(1, order)
         valid_s = vt.gather(1, order)
+        if self.smoothing_solver == "triangular":
+            new = self._sequential_solve(xk, xk1, vt, dkk, order, idx_s, valid_s)
+            ops.scatter_rows(self.outputs, idx_s, valid_s, new)
+            return
         xk1_s = xk1.gather(1, order[..., None].expand(-1, -1, n + 1))
         dkk_s = dkk.gather(1, order[..., None].expand(-1, -1, self.k))  # rows j sorted
         for j in range(self.k):
@@ -661,6 +687,46 @@ class LLR(nn.Module):
             beta, _, _ = self._fit(xk, yk, w)  # [B, n+1, ℓ]
             new = xk1_s[:, j : j + 1, :] @ beta  # [B, 1, ℓ]
             ops.scatter_rows(self.outputs, idx_s[:, j : j + 1], valid_s[:, j : j + 1], new)
+
+    def _sequential_solve(self, xk, xk1, vt, dkk, order, idx_s, valid_s) -> torch.Tensor:
+        """The sequential smoothing's new outputs [B, k, ℓ] in processing order, as one
+        triangular solve (``smoothing_solver="triangular"``; shapes as in :meth:`_smooth`,
+        ``order`` [B, k] the processing order, ``idx_s``/``valid_s`` sorted by it).
+
+        Refit j's value is h_j·y with h_j = [x_j, 1]·(AᵀA + λI)⁻¹AᵀW_j, the fit of unit targets
+        (the identity) under refit j's weights. In processing order the refits that come before
+        j have already written their rows, which gives (I − L)·y' = (H − L)·y.
+        """
+        B, k = self.batch_size, self.k
+        eye = torch.eye(k, dtype=self.dtype, device=xk.device)
+        w = self._weights(dkk, vt[:, None, :].expand(-1, k, -1))  # [B, k(j), k(i)] or None
+        if w is None:  # unit weights on all k rows: one fit serves every j
+            s, _, _ = ops.ridge_fit(
+                xk,
+                eye.expand(B, k, k),
+                None,
+                self.ridge,
+                blocks=self._blocks((B,), k, xk.device, k),
+            )  # [B, n+1, k]
+            hat = xk1 @ s  # [B, k(j), k(i)]
+        else:
+            s, _, _ = ops.ridge_fit(
+                xk[:, None].expand(-1, k, -1, -1),
+                eye.expand(B, k, k, k),
+                w,
+                self.ridge,
+                blocks=self._blocks((B, k), k, xk.device, k),
+            )  # [B, k(j), n+1, k(i)]
+            hat = (xk1.unsqueeze(-2) @ s).squeeze(-2)
+        hat = hat.gather(1, order[..., None].expand(-1, -1, k)).gather(
+            2, order[:, None, :].expand(-1, k, -1)
+        )  # rows and columns in processing order
+        hat = torch.where(valid_s[..., None], hat, eye)  # a slot that is not written keeps y
+        lower = hat.tril(-1)
+        y = ops.gather_rows(self.outputs, idx_s)  # [B, k, ℓ]
+        return torch.linalg.solve_triangular(
+            eye - lower, (hat - lower) @ y, upper=False, unitriangular=True
+        )
 
 
 def _squeeze_query(res: LLRQuery) -> LLRQuery:

@@ -86,6 +86,9 @@ class LearnerParams:
     """A memory answers only when it holds more than factor·n samples."""
     smoothing: str = "simultaneous"
     """Neighbour smoothing on insertion: "simultaneous" or "sequential" (the reference order)."""
+    smoothing_solver: str = "loop"
+    """How "sequential" smoothing is computed: "loop" (default: k refits in turn) or
+    "triangular" (one batched fit and a triangular solve; equal up to rounding, faster)."""
     state_scale: tuple[float, ...] = (math.pi / 10, math.pi)
     """s_n = s / state_scale (rad and rad/s per normalised unit)."""
     mlac_variant: str = "costa"
@@ -128,6 +131,12 @@ class LearnerParams:
         check_nonnegative("seam_margin", self.seam_margin)
         check_int("min_samples_factor", self.min_samples_factor, 0)
         check_choice("smoothing", self.smoothing, ("simultaneous", "sequential"))
+        check_choice("smoothing_solver", self.smoothing_solver, ("loop", "triangular"))
+        if self.smoothing_solver != "loop" and self.smoothing != "sequential":
+            raise ValueError(
+                f"smoothing_solver={self.smoothing_solver!r} applies to smoothing='sequential' "
+                f"only, got smoothing={self.smoothing!r}"
+            )
         if len(self.state_scale) < 1:
             raise ValueError("state_scale must have one entry per observation dimension")
         for i, s in enumerate(self.state_scale):

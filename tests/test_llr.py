@@ -9,6 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dynamlac_torch import LLR
+from dynamlac_torch.approximators import Actor
+from dynamlac_torch.params import LearnerParams
 
 F64 = torch.float64
 
@@ -281,9 +283,10 @@ def test_l5_simultaneous_uniform_is_one_fit_and_inputs_unchanged():
     assert torch.equal(m.inputs[0, :20], inputs_before[0, :20])
 
 
-def test_l5_sequential_hand_example():
+@pytest.mark.parametrize("solver", ["loop", "triangular"])
+def test_l5_sequential_hand_example(solver):
     """Sequential smoothing on a hand-made memory equals a plain loop in row order."""
-    m = LLR(1, 12, 1, 1, 3, smoothing="sequential", min_samples_factor=0)
+    m = LLR(1, 12, 1, 1, 3, smoothing="sequential", smoothing_solver=solver, min_samples_factor=0)
     xs = torch.tensor([[0.0], [1.0], [2.0], [10.0]], dtype=F64)
     ys = torch.tensor([[0.0], [3.0], [1.0], [7.0]], dtype=F64)
     m.inputs[0, :4], m.outputs[0, :4], m.count[:] = xs, ys, 4
@@ -295,6 +298,53 @@ def test_l5_sequential_hand_example():
     ref.insert(np.array([1.1]), np.array([9.0]))
     np.testing.assert_allclose(m.outputs[0, :5].numpy(), ref.Y[:5], atol=1e-12)
     assert m.outputs[0, 3].item() == 7.0  # row 3 is not a neighbour
+
+
+@pytest.mark.parametrize("search", ["exact", "reference_tree"])
+@pytest.mark.parametrize("weighting", ["uniform", "gaussian"])
+def test_triangular_sequential_smoothing_equals_the_loop(weighting, search):
+    """``smoothing_solver="triangular"`` writes what the k refits in turn write (to rounding),
+    from empty memories (partly filled neighbourhoods) to full ones (evictions), with masks."""
+    mems = [
+        LLR(
+            3,
+            30,
+            2,
+            2,
+            6,
+            weighting=weighting,
+            smoothing="sequential",
+            smoothing_solver=solver,
+            search=search,
+            min_samples_factor=1,
+        )
+        for solver in ("loop", "triangular")
+    ]
+    simultaneous = LLR(3, 30, 2, 2, 6, weighting=weighting, search=search, min_samples_factor=1)
+    mems.append(simultaneous)
+    g = torch.Generator().manual_seed(5)
+    for _ in range(120):
+        x = torch.randn(3, 2, dtype=F64, generator=g)
+        y = torch.randn(3, 2, dtype=F64, generator=g) * 10
+        mask = torch.rand(3, generator=g) > 0.2
+        slots = [m.insert(x, y, mask) for m in mems]
+        assert torch.equal(slots[0], slots[1])
+        torch.testing.assert_close(mems[1].outputs, mems[0].outputs, rtol=0, atol=1e-11)
+    assert (mems[0].count == 30).all()  # the memories filled up and evicted
+    # The in-place order matters here (the check could fail): simultaneous smoothing differs.
+    assert (mems[0].outputs - simultaneous.outputs).abs().max() > 1e-3
+
+
+def test_smoothing_solver_is_checked():
+    with pytest.raises(ValueError, match="^smoothing_solver must be one of"):
+        LLR(1, 10, 1, 1, 3, smoothing="sequential", smoothing_solver="qr")
+    with pytest.raises(ValueError, match="applies to smoothing='sequential' only"):
+        LLR(1, 10, 1, 1, 3, smoothing_solver="triangular")
+    with pytest.raises(ValueError, match="applies to smoothing='sequential' only"):
+        LearnerParams(smoothing_solver="triangular")
+    lp = LearnerParams(smoothing="sequential", smoothing_solver="triangular")
+    actor = Actor(2, 1.5, lp)
+    assert actor.llr.smoothing_solver == "triangular"
 
 
 def test_l6_evenly_rejects_crowded_and_evicts_sparse():

@@ -17,6 +17,15 @@ ARMS = {
     "dyna_sac_P512_reference": dict(
         algorithm="dyna_sac", planning_steps=512, episodes=30, reference_mode=True
     ),
+    # reference_mode with the sequential smoothing solved at once (same recurrence, rounding
+    # apart; about 2× cheaper at P = 512): the P = 512 reference arm in a session's time.
+    "dyna_sac_P512_reference_triangular": dict(
+        algorithm="dyna_sac",
+        planning_steps=512,
+        episodes=30,
+        reference_mode=True,
+        overrides={"smoothing_solver": "triangular"},
+    ),
     "dyna_sac_P128_reference": dict(
         algorithm="dyna_sac", planning_steps=128, episodes=50, reference_mode=True
     ),
