@@ -148,6 +148,8 @@ def _sweep(args: argparse.Namespace) -> int:
             retries=args.retries,
             shard_seeds=args.shard_seeds,
             max_episodes=args.max_episodes,
+            reference_mode=args.reference_mode,
+            overrides=dict(args.set or ()),
         )
     except SweepError as err:
         print(f"dynamlac sweep: error: {err}", file=sys.stderr)
@@ -364,6 +366,18 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="E",
         help="cap every cell's episode budget at E (a smoke test of a grid or a cluster)",
+    )
+    sw.add_argument(
+        "--reference-mode",
+        action="store_true",
+        help="run every cell with the authors' code's artefacts (docs/implementation.rst)",
+    )
+    sw.add_argument(
+        "--set",
+        action="append",
+        type=_override,
+        metavar="NAME=VALUE",
+        help="override one parameter in every cell (repeatable), e.g. smoothing_solver=triangular",
     )
     _logger_argument(sw)
     sw.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -20,6 +20,7 @@ from dynamlac_torch.experiments import (
     run,
     run_sweep,
 )
+from dynamlac_torch.experiments.sweep import SweepError, with_settings
 
 # ---------------------------------------------------------------------------------------------
 # Rise-time rules on synthetic curves.
@@ -175,6 +176,69 @@ def test_tiny_sweep_end_to_end_and_skip(tmp_path):
         )
     with pytest.raises(ValueError, match="different configuration"):
         run_sweep("fig2a", out, seeds=3, jobs=1, progress=False, cells=TINY)
+
+
+def test_sweep_in_reference_mode_with_overrides(tmp_path):
+    """``reference_mode`` and ``overrides`` reach every cell: each cell equals the run of its
+    config by hand, and the report's mode column says ``reference``."""
+    out = str(tmp_path / "ref")
+    cells = [Cell("fig2a", "dyna_sac", "hard", 2, 2)]
+    over = {"smoothing_solver": "triangular"}
+    run_sweep(
+        "fig2a",
+        out,
+        seeds=1,
+        jobs=1,
+        progress=False,
+        cells=cells,
+        reference_mode=True,
+        overrides=over,
+    )
+    d = os.path.join(out, "cells", "dyna_sac_hard_P2")
+    with open(os.path.join(d, "config.json")) as f:
+        config = json.load(f)
+    assert config["reference_mode"] is True and config["overrides"] == over
+    by_hand = run(
+        RunConfig("dyna_sac", "hard", 2, (0,), 2, over, reference_mode=True), str(tmp_path / "h")
+    )
+    assert torch.equal(read_curves(d), read_curves(str(tmp_path / "h")))
+    assert by_hand["config"]["overrides"] == over
+    with open(os.path.join(out, "report.md")) as f:
+        assert "| dyna_sac | 2 | 2 | reference |" in f.read()
+    with open(os.path.join(out, "sweep.json")) as f:
+        assert json.load(f)["cells"][0]["reference_mode"] is True
+    with pytest.raises(ValueError, match="^overrides \\['critic_memory'\\] are set by cell"):
+        with_settings(figure_cells("fig3", "quick"), overrides={"critic_memory": 100})
+    with pytest.raises(ValueError, match="^reference_mode applies to the LLR learners"):
+        with_settings(figure_cells("baselines", "quick"), reference_mode=True)
+    # A sweep without either writes the sweep.json every earlier sweep wrote.
+    assert "reference_mode" not in Cell("fig2a", "sac", "hard", 3).to_dict()
+
+
+def test_cli_sweep_passes_reference_mode_and_set(tmp_path, monkeypatch, capsys):
+    seen = {}
+
+    def fake_sweep(figure, out, **kw):
+        seen.update(kw)
+        raise SweepError("stopped here", {})
+
+    monkeypatch.setattr("dynamlac_torch.experiments.run_sweep", fake_sweep)
+    rc = main(
+        [
+            "sweep",
+            "fig2a",
+            "--out",
+            str(tmp_path),
+            "--reference-mode",
+            "--set",
+            "smoothing_solver=triangular",
+            "--set",
+            "tree_rebuild_every=3",
+        ]
+    )
+    assert rc == 1 and "stopped here" in capsys.readouterr().err
+    assert seen["reference_mode"] is True
+    assert seen["overrides"] == {"smoothing_solver": "triangular", "tree_rebuild_every": 3}
 
 
 # ---------------------------------------------------------------------------------------------

@@ -155,7 +155,9 @@ class Cell:
     ``max_seeds`` caps the cell's learners below the sweep's seed count (the baselines' normal
     setting runs 16 of the sweep's 32); None runs them all. ``tag`` ends the cell's name, to tell
     apart cells that differ only in their overrides (a sensitivity check). ``param_set`` names a
-    parameter set of :data:`~dynamlac_torch.params.PARAM_SETS` (None: Table I)."""
+    parameter set of :data:`~dynamlac_torch.params.PARAM_SETS` (None: Table I).
+    ``reference_mode`` runs the cell with every replayable artefact of the authors' code
+    (:func:`~dynamlac_torch.params.reference_preset`)."""
 
     figure: str
     algorithm: str
@@ -168,6 +170,7 @@ class Cell:
     max_seeds: int | None = None
     tag: str | None = None
     param_set: str | None = None
+    reference_mode: bool = False
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -175,6 +178,8 @@ class Cell:
         for name in ("max_seeds", "tag", "param_set"):
             if d[name] is None:
                 del d[name]  # the sweep.json of every earlier sweep still matches
+        if not d["reference_mode"]:
+            del d["reference_mode"]
         return d
 
     def seeds(self, sweep_seeds: list[int]) -> list[int]:

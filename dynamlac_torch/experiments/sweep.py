@@ -27,7 +27,7 @@ import torch
 from .._validation import check_choice, check_int
 from .backends import BACKENDS, Task, import_ray, run_tasks
 from .files import atomic_write_text
-from .grids import Cell, figure_cells
+from .grids import BASELINE_ALGORITHMS, Cell, figure_cells
 from .runner import RunConfig, load_summary, read_curves, write_results
 
 __all__ = ["SweepError", "aggregate", "cell_config", "load_cells", "merge_shards", "run_sweep"]
@@ -42,7 +42,35 @@ def cell_config(cell: Cell, seeds: list[int]) -> RunConfig:
         cell.planning_steps,
         dict(cell.overrides),
         param_set=cell.param_set or "table1",
+        reference_mode=cell.reference_mode,
     )
+
+
+def with_settings(
+    cells: list[Cell], *, reference_mode: bool = False, overrides: dict | None = None
+) -> list[Cell]:
+    """``cells`` in reference mode and/or with ``overrides`` added to each cell's own (a name
+    a cell already sets is an error: Fig. 3's cells set their memory sizes)."""
+    out = []
+    for cell in cells:
+        if reference_mode and cell.algorithm in BASELINE_ALGORITHMS:
+            raise ValueError(
+                f"reference_mode applies to the LLR learners, not to {cell.algorithm} "
+                f"(cell {cell.name})"
+            )
+        own = dict(cell.overrides)
+        clash = sorted(set(own) & set(overrides or {}))
+        if clash:
+            raise ValueError(f"overrides {clash} are set by cell {cell.name} itself")
+        extra = tuple(sorted((overrides or {}).items()))
+        out.append(
+            replace(
+                cell,
+                overrides=cell.overrides + extra,
+                reference_mode=cell.reference_mode or reference_mode,
+            )
+        )
+    return out
 
 
 def _check_sweep(out: str, meta: dict) -> None:
@@ -74,6 +102,8 @@ def run_sweep(
     retries: int = 3,
     shard_seeds: int | None = None,
     max_episodes: int | None = None,
+    reference_mode: bool = False,
+    overrides: dict | None = None,
 ) -> dict:
     """Run (or finish) every cell of ``figure`` and write the table, report and figures.
 
@@ -96,6 +126,9 @@ def run_sweep(
             tasks under ``cells/<cell>/shards/`` and merged into the cell (equal to the
             unsharded cell bit for bit: learners are independent of their batch position).
         max_episodes: cap every cell's episode budget (a smoke test of a grid or a cluster).
+        reference_mode: run every cell in reference mode (LLR learners only).
+        overrides: parameters set in every cell (``LearnerParams`` or ``DeepRLParams``
+            fields), e.g. ``{"smoothing_solver": "triangular"}``.
 
     Raises:
         SweepError: some cells failed (named in the message); the others are finished and the
@@ -114,6 +147,8 @@ def run_sweep(
     if max_episodes is not None:
         check_int("max_episodes", max_episodes, 1)
         cells = [replace(c, episodes=min(c.episodes, max_episodes)) for c in cells]
+    if reference_mode or overrides:
+        cells = with_settings(cells, reference_mode=reference_mode, overrides=overrides)
     seed_list = list(range(seed0, seed0 + seeds))
     os.makedirs(os.path.join(out, "cells"), exist_ok=True)
     _check_sweep(
