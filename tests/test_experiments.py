@@ -3,6 +3,7 @@
 import json
 import math
 import os
+from dataclasses import replace
 
 import pytest
 import torch
@@ -213,6 +214,37 @@ def test_sweep_in_reference_mode_with_overrides(tmp_path):
         with_settings(figure_cells("baselines", "quick"), reference_mode=True)
     # A sweep without either writes the sweep.json every earlier sweep wrote.
     assert "reference_mode" not in Cell("fig2a", "sac", "hard", 3).to_dict()
+
+
+def test_fig3_sweep_writes_its_points(tmp_path):
+    """fig3_returns.csv: one row per point, the last episode's mean and 95% half-width over the
+    learners (checked against NumPy), the paper's point and the CI overlap; the report's mode."""
+    import csv
+
+    import numpy as np
+
+    from dynamlac_torch.experiments.grids import PAPER_FIG3
+
+    out = str(tmp_path / "f3")
+    cells = [replace(c, episodes=2, planning_steps=2) for c in figure_cells("fig3", "quick")[:2]]
+    run_sweep("fig3", out, seeds=3, jobs=1, progress=False, cells=cells, reference_mode=True)
+    with open(os.path.join(out, "fig3_returns.csv")) as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["component"], int(r["memory"])) for r in rows] == [
+        (c.component, c.memory) for c in cells
+    ]
+    for r, c in zip(rows, cells, strict=True):
+        last = read_curves(os.path.join(out, "cells", c.name))[:, -1].numpy()
+        mean, half = last.mean(), 1.96 * last.std(ddof=1) / np.sqrt(3)
+        assert float(r["mean"]) == pytest.approx(mean, rel=1e-12)
+        assert float(r["half_width"]) == pytest.approx(half, rel=1e-12)
+        pm, ph = PAPER_FIG3[c.component][c.memory]
+        assert (int(r["paper_mean"]), int(r["paper_half_width"])) == (pm, ph)
+        assert r["overlap"] == str(bool(mean - half <= pm + ph and pm - ph <= mean + half))
+        assert (r["mode"], int(r["runs"]), int(r["episode"])) == ("reference", 3, 2)
+        assert int(r["k"]) == dict(c.overrides)[f"{c.component}_k"]
+    with open(os.path.join(out, "report.md")) as f:
+        assert f"| actor | 60 | 2 | reference | {float(rows[0]['mean']):.0f} ± " in f.read()
 
 
 def test_cli_sweep_passes_reference_mode_and_set(tmp_path, monkeypatch, capsys):

@@ -10,7 +10,14 @@ from .grids import PAPER_FIG2, PAPER_FIG3, PAPER_NON_DYNA, THRESHOLDS
 from .runner import atomic_write_text, read_curves
 from .stats import CellStats, fisher_exact_p
 
-__all__ = ["cell_mode", "end_performance", "paper_fig2", "rst_table", "write_report"]
+__all__ = [
+    "cell_mode",
+    "end_performance",
+    "fig3_points",
+    "paper_fig2",
+    "rst_table",
+    "write_report",
+]
 
 
 def rst_table(header, rows) -> str:
@@ -40,6 +47,50 @@ def end_performance(curves) -> tuple[float, float | None, int]:
     mean = statistics.fmean(last)
     half = 1.96 * statistics.stdev(last) / math.sqrt(n) if n > 1 else None
     return mean, half, n
+
+
+#: the columns of fig3_returns.csv, one row per point (:func:`fig3_points`)
+FIG3_POINT_FIELDS = (
+    "component",
+    "memory",
+    "k",
+    "mode",
+    "episode",
+    "mean",
+    "half_width",
+    "runs",
+    "paper_mean",
+    "paper_half_width",
+    "overlap",
+)
+
+
+def fig3_points(out: str, done: list) -> list[dict]:
+    """One dict per finished Fig. 3 cell of ``done`` [(Cell, summary)]: component, memory N,
+    k, mode, the last episode's greedy return over the learners (mean, 95% CI half-width,
+    runs, episode), the paper's point (spec §14.3) and whether the two CIs overlap (bool; a
+    single run's point is its value)."""
+    points = []
+    for cell, summary in done:
+        curves = read_curves(os.path.join(out, "cells", cell.name))
+        mean, half, n = end_performance(curves)
+        pm, ph = PAPER_FIG3[cell.component][cell.memory]
+        points.append(
+            {
+                "component": cell.component,
+                "memory": cell.memory,
+                "k": dict(cell.overrides)[f"{cell.component}_k"],
+                "mode": cell_mode(summary),
+                "episode": curves.shape[1],
+                "mean": mean,
+                "half_width": half,
+                "runs": n,
+                "paper_mean": pm,
+                "paper_half_width": ph,
+                "overlap": mean - (half or 0) <= pm + ph and pm - ph <= mean + (half or 0),
+            }
+        )
+    return points
 
 
 def cell_mode(summary: dict) -> str:
@@ -95,24 +146,23 @@ def write_report(out: str, meta: dict, done: list, figures: list[str]) -> str:
     elif fig == "fig3":
         lines += [
             "Episode-20 greedy return (mean ± 95% CI half-width) of Dyna-MLAC, ±3 V, "
-            "varying one memory at a time.",
+            "varying one memory at a time (its k scaled with it); every point is also in "
+            "`fig3_returns.csv`.",
             "",
-            "| component | N | k | ours | paper | CIs overlap |",
-            "|---|---|---|---|---|---|",
+            "| component | N | k | mode | ours | paper | CIs overlap |",
+            "|---|---|---|---|---|---|---|",
         ]
-        for cell, _ in done:
-            curves = read_curves(os.path.join(out, "cells", cell.name))
-            mean, half, n = end_performance(curves)
+        for pt in fig3_points(out, done):
             ours = (
-                f"{mean:.0f} ± {half:.0f} (n={n}, episode {curves.shape[1]})"
-                if half
-                else f"{mean:.0f}"
+                f"{pt['mean']:.0f} ± {pt['half_width']:.0f} (n={pt['runs']}, episode "
+                f"{pt['episode']})"
+                if pt["half_width"] is not None
+                else f"{pt['mean']:.0f}"
             )
-            pm, ph = PAPER_FIG3[cell.component][cell.memory]
-            k = dict(cell.overrides)[f"{cell.component}_k"]
-            ov = _overlap(mean - (half or 0), mean + (half or 0), pm - ph, pm + ph)
             lines.append(
-                f"| {cell.component} | {cell.memory} | {k} | {ours} | {pm} ± {ph} | {ov} |"
+                f"| {pt['component']} | {pt['memory']} | {pt['k']} | {pt['mode']} | {ours} | "
+                f"{pt['paper_mean']} ± {pt['paper_half_width']} | "
+                f"{'yes' if pt['overlap'] else '**no**'} |"
             )
     else:
         thr = done[0][1]["threshold"] if done else None

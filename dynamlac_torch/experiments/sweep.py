@@ -263,6 +263,19 @@ def load_cells(out: str) -> tuple[dict, list[tuple[Cell, dict]]]:
 RISE_RULES = ("first_above", "k_in_a_row", "k_in_a_row_window_end", "first_above_relaxed")
 
 
+def _write_fig3_points(out: str, done: list) -> None:
+    """``fig3_returns.csv``: one row per Fig. 3 point (:func:`~.report.fig3_points`)."""
+    from .report import FIG3_POINT_FIELDS, fig3_points
+
+    points = fig3_points(out, done)
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=FIG3_POINT_FIELDS)
+    w.writeheader()
+    for pt in points:
+        w.writerow({k: "" if v is None else v for k, v in pt.items()})
+    atomic_write_text(os.path.join(out, "fig3_returns.csv"), buf.getvalue())
+
+
 def aggregate(out: str) -> dict:
     """Rebuild ``rise_times.csv``, ``report.md`` and the figures from the cells' result files."""
     from .report import cell_mode, write_report
@@ -307,6 +320,8 @@ def aggregate(out: str) -> dict:
                 ]
             )
     atomic_write_text(os.path.join(out, "rise_times.csv"), buf.getvalue())
+    if meta["figure"] == "fig3":
+        _write_fig3_points(out, done)
     figures = []
     try:
         from .plots import plot_sweep
