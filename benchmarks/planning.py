@@ -33,11 +33,15 @@ from _common import (  # noqa: E402
 )
 
 
-def planner_for(algo: str, seeds: list[int]):
+def planner_for(algo: str, seeds: list[int], preset=None):
+    """A planner of B = len(seeds) learners with full memories (``preset``: an
+    ``AlgorithmPreset`` instead of ``algo``'s own, e.g. in reference mode)."""
     from dynamlac_torch.trainers import make_trainer
 
     B = len(seeds)
-    tr = make_trainer(algo, B, seeds, setting="hard", episodes=1, planning_steps=1)
+    tr = make_trainer(
+        algo if preset is None else preset, B, seeds, setting="hard", episodes=1, planning_steps=1
+    )
     tr.train()
     learner = tr.learner
     g = torch.Generator().manual_seed(seeds[0])

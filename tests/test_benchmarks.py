@@ -117,3 +117,21 @@ def test_head_to_head_times_every_requested_algorithm(tmp_path):
     cells = [[c.strip() for c in r.strip("|").split("|")] for r in rows]
     assert cells[0][1] == "2" and cells[1][1] == "1"
     assert float(cells[0][3]) > 0 and cells[1][4] == "1"
+
+
+def test_reference_mode_benchmark_times_every_mode(tmp_path):
+    out = tmp_path / "reference_mode.md"
+    script = os.path.join(ROOT, "benchmarks", "reference_mode.py")
+    subprocess.run(
+        [sys.executable, script, "--batch", "2", "--repeat", "1", "--out", str(out)],
+        check=True,
+        cwd=ROOT,
+    )
+    rows = [
+        line for line in out.read_text().splitlines() if line.startswith(("| planning", "| insert"))
+    ]
+    assert len(rows) == 3  # two algorithms and the insertion, at B = 2
+    for line in rows:
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        ratio = float(cells[-1].rstrip("x"))
+        assert ratio > 0 and cells[1] == "2", line
