@@ -247,6 +247,39 @@ def test_fig3_sweep_writes_its_points(tmp_path):
         assert f"| actor | 60 | 2 | reference | {float(rows[0]['mean']):.0f} ± " in f.read()
 
 
+def _paper_fig3_points(changes=None):
+    """The paper's Fig. 3 points (spec §14.3) as fig3_points rows, some moved by ``changes``
+    {(component, N): (mean, half-width)}."""
+    from dynamlac_torch.experiments.grids import PAPER_FIG3
+
+    changes = changes or {}
+    points = []
+    for comp, series in PAPER_FIG3.items():
+        for n, (mean, half) in series.items():
+            mean, half = changes.get((comp, n), (mean, half))
+            points.append(dict(component=comp, memory=n, mean=mean, half_width=half))
+    return points
+
+
+def test_fig3_claims_hold_on_the_papers_numbers_and_fail_when_broken():
+    from dynamlac_torch.experiments.report import fig3_claims
+
+    assert [holds for _, holds, _ in fig3_claims(_paper_fig3_points())] == [True] * 4
+    # Each claim fails on its own when its points move (the others still hold).
+    broken = {
+        0: {("critic", 2000): (-3000, 100)},  # 1000 and 2000 apart
+        1: {("model", 15): (-1200, 300)},  # no collapse
+        2: {("critic", 250): (-4400, 150)},  # no jump at 125 → 250
+        3: {("actor", 250): (-4000, 50), ("actor", 500): (-800, 50)},  # one big step
+    }
+    for claim, change in broken.items():
+        verdicts = [holds for _, holds, _ in fig3_claims(_paper_fig3_points(change))]
+        assert verdicts == [i != claim for i in range(4)], (claim, verdicts)
+    # A missing point leaves its claims undecided, not failed.
+    partial = [p for p in _paper_fig3_points() if p["component"] != "critic"]
+    assert [holds for _, holds, _ in fig3_claims(partial)] == [None, True, None, True]
+
+
 def test_cli_sweep_passes_reference_mode_and_set(tmp_path, monkeypatch, capsys):
     seen = {}
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import statistics
@@ -13,6 +14,7 @@ from .stats import CellStats, fisher_exact_p
 __all__ = [
     "cell_mode",
     "end_performance",
+    "fig3_claims",
     "fig3_points",
     "paper_fig2",
     "rst_table",
@@ -93,6 +95,98 @@ def fig3_points(out: str, done: list) -> list[dict]:
     return points
 
 
+def _interval(pt: dict) -> tuple[float, float]:
+    half = pt["half_width"] or 0.0
+    return pt["mean"] - half, pt["mean"] + half
+
+
+def _rises(points: list[dict]) -> list[float]:
+    """Differences of the means of consecutive points."""
+    return [b["mean"] - a["mean"] for a, b in itertools.pairwise(points)]
+
+
+def _overlaps(a: dict, b: dict) -> bool:
+    (alo, ahi), (blo, bhi) = _interval(a), _interval(b)
+    return alo <= bhi and blo <= ahi
+
+
+def fig3_claims(points: list[dict]) -> list[tuple[str, bool | None, str]]:
+    """The paper's four Fig. 3 claims (spec §14.4) checked on :func:`fig3_points`' points, by
+    the rules of docs/results/fig3/PLAN.md: (claim, holds — None while a point it needs is
+    missing —, the numbers it rests on)."""
+    series = {}
+    for pt in points:
+        series.setdefault(pt["component"], {})[pt["memory"]] = pt
+
+    def get(comp, *sizes):
+        have = series.get(comp, {})
+        return None if any(n not in have for n in sizes) else [have[n] for n in sizes]
+
+    def fmt(pt):
+        return f"{pt['mean']:.0f} ± {pt['half_width'] or 0:.0f}"
+
+    claims = []
+    flat = {c: get(c, 1000, 2000) for c in ("actor", "critic", "model")}
+    if any(v is None for v in flat.values()):
+        claims.append(("flat from about 1000 samples", None, "N = 1000 and 2000 not all run"))
+    else:
+        ok = {c: _overlaps(a, b) for c, (a, b) in flat.items()}
+        detail = "; ".join(
+            f"{c} {fmt(a)} vs {fmt(b)} ({'overlap' if ok[c] else 'apart'})"
+            for c, (a, b) in flat.items()
+        )
+        claims.append(
+            (
+                "flat from about 1000 samples (CIs at 1000 and 2000 overlap)",
+                all(ok.values()),
+                detail,
+            )
+        )
+    model = get("model", 15, 30, 125, 250, 500, 1000, 2000)
+    if model is None:
+        claims.append(
+            ("the process model collapses below about 60 samples", None, "model points missing")
+        )
+    else:
+        small, large, ref = model[:2], model[2:6], model[6]
+        ok = all(p["mean"] < -2500 and not _overlaps(p, ref) for p in small) and all(
+            _overlaps(p, ref) for p in large
+        )
+        detail = ", ".join(f"N = {p['memory']}: {fmt(p)}" for p in model)
+        claims.append(("the process model collapses below about 60 samples", ok, detail))
+    critic = get("critic", *(15, 30, 60, 125, 250, 500, 1000, 2000))
+    if critic is None:
+        claims.append(("the critic jumps between 125 and 250", None, "critic points missing"))
+    else:
+        rises = _rises(critic)
+        jump = rises[3]  # 125 → 250
+        ok = not _overlaps(critic[3], critic[4]) and jump == max(rises)
+        claims.append(
+            (
+                "the critic jumps between 125 and 250",
+                ok,
+                f"125: {fmt(critic[3])}, 250: {fmt(critic[4])}; rise {jump:.0f}, "
+                f"largest consecutive rise {max(rises):.0f}",
+            )
+        )
+    actor = get("actor", 15, 30, 60, 125, 250, 500, 1000)
+    if actor is None:
+        claims.append(("the actor improves smoothly", None, "actor points missing"))
+    else:
+        rises = _rises(actor)
+        total = actor[-1]["mean"] - actor[0]["mean"]
+        ok = total > 0 and max(rises) < 0.5 * total
+        claims.append(
+            (
+                "the actor improves smoothly",
+                ok,
+                f"15 → 1000 rises {total:.0f}, the largest step {max(rises):.0f}"
+                + (f" ({max(rises) / total:.0%})" if total > 0 else ""),
+            )
+        )
+    return claims
+
+
 def cell_mode(summary: dict) -> str:
     """``reference`` for a run in the authors' code's mode, else ``default``; a parameter set
     other than Table I follows in brackets (``default (fig2b_files)``)."""
@@ -152,7 +246,8 @@ def write_report(out: str, meta: dict, done: list, figures: list[str]) -> str:
             "| component | N | k | mode | ours | paper | CIs overlap |",
             "|---|---|---|---|---|---|---|",
         ]
-        for pt in fig3_points(out, done):
+        points = fig3_points(out, done)
+        for pt in points:
             ours = (
                 f"{pt['mean']:.0f} ± {pt['half_width']:.0f} (n={pt['runs']}, episode "
                 f"{pt['episode']})"
@@ -164,6 +259,10 @@ def write_report(out: str, meta: dict, done: list, figures: list[str]) -> str:
                 f"{pt['paper_mean']} ± {pt['paper_half_width']} | "
                 f"{'yes' if pt['overlap'] else '**no**'} |"
             )
+        lines += ["", "The paper's claims (docs/results/fig3/PLAN.md, fixed before running):", ""]
+        for claim, holds, detail in fig3_claims(points):
+            verdict = "not checkable yet" if holds is None else ("holds" if holds else "**fails**")
+            lines.append(f"* {claim}: {verdict} — {detail}")
     else:
         thr = done[0][1]["threshold"] if done else None
         lines += [
