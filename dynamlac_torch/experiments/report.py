@@ -135,13 +135,7 @@ def fig3_claims(points: list[dict]) -> list[tuple[str, bool | None, str]]:
             f"{c} {fmt(a)} vs {fmt(b)} ({'overlap' if ok[c] else 'apart'})"
             for c, (a, b) in flat.items()
         )
-        claims.append(
-            (
-                "flat from about 1000 samples (CIs at 1000 and 2000 overlap)",
-                all(ok.values()),
-                detail,
-            )
-        )
+        claims.append(("flat from about 1000 samples", all(ok.values()), detail))
     model = get("model", 15, 30, 125, 250, 500, 1000, 2000)
     if model is None:
         claims.append(
