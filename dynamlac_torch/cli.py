@@ -126,6 +126,13 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _reference_algorithms(names: list[str] | None) -> bool | tuple[str, ...]:
+    """--reference-mode [ALGO ...]: absent → False, bare → True, else the algorithms named."""
+    if names is None:
+        return False
+    return True if not names else tuple(n.replace("-", "_") for n in names)
+
+
 def _sweep(args: argparse.Namespace) -> int:
     from .experiments import run_sweep
 
@@ -148,7 +155,7 @@ def _sweep(args: argparse.Namespace) -> int:
             retries=args.retries,
             shard_seeds=args.shard_seeds,
             max_episodes=args.max_episodes,
-            reference_mode=args.reference_mode,
+            reference_mode=_reference_algorithms(args.reference_mode),
             overrides=dict(args.set or ()),
         )
     except SweepError as err:
@@ -369,8 +376,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sw.add_argument(
         "--reference-mode",
-        action="store_true",
-        help="run every cell with the authors' code's artefacts (docs/implementation.rst)",
+        nargs="*",
+        default=None,
+        metavar="ALGO",
+        help="run the cells with the authors' code's artefacts (docs/implementation.rst): "
+        "every cell, or with ALGO names only those algorithms' (e.g. dyna-sac dyna-mlac)",
     )
     sw.add_argument(
         "--set",

@@ -131,6 +131,8 @@ class LLR(nn.Module):
             outputs y' solve (I − L)·y' = (H − L)·y with L the strictly lower part of H in
             processing order; one batched fit and one triangular solve instead of k fits.
             Equal to the loop up to rounding (not bit for bit), several times cheaper.
+            Simultaneous smoothing has no in-place order and ignores it (like
+            ``tree_rebuild_every`` with exact search), so one setting can serve a whole grid.
         bandwidth_offset: > 0, added to the largest neighbour distance for the Gaussian bandwidth.
         min_samples_factor: a memory answers only when count > factor·n (default 4).
         search: ``"exact"`` (default: brute force over the current rows) or
@@ -190,11 +192,6 @@ class LLR(nn.Module):
         self.smoothing_solver = check_choice(
             "smoothing_solver", smoothing_solver, SMOOTHING_SOLVERS
         )
-        if smoothing_solver != "loop" and smoothing != "sequential":
-            raise ValueError(
-                f"smoothing_solver={smoothing_solver!r} applies to smoothing='sequential' only, "
-                f"got smoothing={smoothing!r}"
-            )
         self.bandwidth_offset = check_positive("bandwidth_offset", bandwidth_offset)
         self.min_samples_factor = check_int("min_samples_factor", min_samples_factor, 0)
         self.search = check_choice("search", search, SEARCHES)

@@ -88,7 +88,8 @@ class LearnerParams:
     """Neighbour smoothing on insertion: "simultaneous" or "sequential" (the reference order)."""
     smoothing_solver: str = "loop"
     """How "sequential" smoothing is computed: "loop" (default: k refits in turn) or
-    "triangular" (one batched fit and a triangular solve; equal up to rounding, faster)."""
+    "triangular" (one batched fit and a triangular solve; equal up to rounding, faster).
+    Simultaneous smoothing is unaffected."""
     state_scale: tuple[float, ...] = (math.pi / 10, math.pi)
     """s_n = s / state_scale (rad and rad/s per normalised unit)."""
     mlac_variant: str = "costa"
@@ -132,11 +133,6 @@ class LearnerParams:
         check_int("min_samples_factor", self.min_samples_factor, 0)
         check_choice("smoothing", self.smoothing, ("simultaneous", "sequential"))
         check_choice("smoothing_solver", self.smoothing_solver, ("loop", "triangular"))
-        if self.smoothing_solver != "loop" and self.smoothing != "sequential":
-            raise ValueError(
-                f"smoothing_solver={self.smoothing_solver!r} applies to smoothing='sequential' "
-                f"only, got smoothing={self.smoothing!r}"
-            )
         if len(self.state_scale) < 1:
             raise ValueError("state_scale must have one entry per observation dimension")
         for i, s in enumerate(self.state_scale):

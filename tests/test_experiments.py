@@ -304,6 +304,32 @@ def test_cli_sweep_passes_reference_mode_and_set(tmp_path, monkeypatch, capsys):
     assert rc == 1 and "stopped here" in capsys.readouterr().err
     assert seen["reference_mode"] is True
     assert seen["overrides"] == {"smoothing_solver": "triangular", "tree_rebuild_every": 3}
+    main(["sweep", "fig2b", "--out", str(tmp_path), "--reference-mode", "dyna-sac", "dyna_mlac"])
+    assert seen["reference_mode"] == ("dyna_sac", "dyna_mlac")
+    main(["sweep", "fig2b", "--out", str(tmp_path)])
+    assert seen["reference_mode"] is False and seen["overrides"] == {}
+
+
+def test_reference_mode_for_some_algorithms_only():
+    cells = with_settings(
+        figure_cells("fig2b", "quick"),
+        reference_mode=("dyna_sac", "dyna_mlac"),
+        overrides={"smoothing_solver": "triangular"},
+    )
+    assert {c.algorithm: c.reference_mode for c in cells} == {
+        "sac": False,
+        "mlac": False,
+        "dyna_sac": True,
+        "dyna_mlac": True,
+    }
+    assert all(dict(c.overrides)["smoothing_solver"] == "triangular" for c in cells)
+    # Every cell's config is valid: the solver leaves simultaneous smoothing as it is.
+    from dynamlac_torch.experiments.sweep import cell_config
+
+    configs = [cell_config(c, [0]) for c in cells]
+    assert [c.reference_mode for c in configs] == [c.reference_mode for c in cells]
+    with pytest.raises(ValueError, match="^reference_mode algorithm must be one of"):
+        with_settings(cells, reference_mode=("dyna-sac",))
 
 
 # ---------------------------------------------------------------------------------------------

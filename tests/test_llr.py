@@ -338,13 +338,19 @@ def test_triangular_sequential_smoothing_equals_the_loop(weighting, search):
 def test_smoothing_solver_is_checked():
     with pytest.raises(ValueError, match="^smoothing_solver must be one of"):
         LLR(1, 10, 1, 1, 3, smoothing="sequential", smoothing_solver="qr")
-    with pytest.raises(ValueError, match="applies to smoothing='sequential' only"):
-        LLR(1, 10, 1, 1, 3, smoothing_solver="triangular")
-    with pytest.raises(ValueError, match="applies to smoothing='sequential' only"):
-        LearnerParams(smoothing_solver="triangular")
+    with pytest.raises(ValueError, match="^smoothing_solver must be one of"):
+        LearnerParams(smoothing_solver="qr")
     lp = LearnerParams(smoothing="sequential", smoothing_solver="triangular")
     actor = Actor(2, 1.5, lp)
     assert actor.llr.smoothing_solver == "triangular"
+    # Simultaneous smoothing has no in-place order: the solver does not change it, bit for bit.
+    g = torch.Generator().manual_seed(2)
+    mems = [LLR(2, 12, 2, 1, 4, smoothing_solver=s) for s in ("loop", "triangular")]
+    for _ in range(30):
+        x, y = torch.randn(2, 2, dtype=F64, generator=g), torch.randn(2, 1, dtype=F64, generator=g)
+        for m in mems:
+            m.insert(x, y)
+    assert torch.equal(mems[0].outputs, mems[1].outputs)
 
 
 def test_l6_evenly_rejects_crowded_and_evicts_sparse():

@@ -20,11 +20,13 @@ import json
 import math
 import os
 import time
+from collections.abc import Sequence
 from dataclasses import replace
 
 import torch
 
 from .._validation import check_choice, check_int
+from ..params import PRESETS
 from .backends import BACKENDS, Task, import_ray, run_tasks
 from .files import atomic_write_text
 from .grids import BASELINE_ALGORITHMS, Cell, figure_cells
@@ -47,13 +49,28 @@ def cell_config(cell: Cell, seeds: list[int]) -> RunConfig:
 
 
 def with_settings(
-    cells: list[Cell], *, reference_mode: bool = False, overrides: dict | None = None
+    cells: list[Cell],
+    *,
+    reference_mode: bool | Sequence[str] = False,
+    overrides: dict | None = None,
 ) -> list[Cell]:
     """``cells`` in reference mode and/or with ``overrides`` added to each cell's own (a name
-    a cell already sets is an error: Fig. 3's cells set their memory sizes)."""
+    a cell already sets is an error: Fig. 3's cells set their memory sizes).
+
+    ``reference_mode``: True for every cell, or the algorithms whose cells run in it (e.g.
+    ``("dyna_sac", "dyna_mlac")``: the Dyna cells in the authors' code's mode, SAC and MLAC
+    in the default one)."""
+    if isinstance(reference_mode, bool):
+        names = tuple(PRESETS) if reference_mode else ()
+        everyone = reference_mode
+    else:
+        names, everyone = tuple(reference_mode), False
+        for name in names:
+            check_choice("reference_mode algorithm", name, tuple(PRESETS))
     out = []
     for cell in cells:
-        if reference_mode and cell.algorithm in BASELINE_ALGORITHMS:
+        ref = everyone or cell.algorithm in names
+        if ref and cell.algorithm in BASELINE_ALGORITHMS:
             raise ValueError(
                 f"reference_mode applies to the LLR learners, not to {cell.algorithm} "
                 f"(cell {cell.name})"
@@ -65,9 +82,7 @@ def with_settings(
         extra = tuple(sorted((overrides or {}).items()))
         out.append(
             replace(
-                cell,
-                overrides=cell.overrides + extra,
-                reference_mode=cell.reference_mode or reference_mode,
+                cell, overrides=cell.overrides + extra, reference_mode=cell.reference_mode or ref
             )
         )
     return out
@@ -102,7 +117,7 @@ def run_sweep(
     retries: int = 3,
     shard_seeds: int | None = None,
     max_episodes: int | None = None,
-    reference_mode: bool = False,
+    reference_mode: bool | Sequence[str] = False,
     overrides: dict | None = None,
 ) -> dict:
     """Run (or finish) every cell of ``figure`` and write the table, report and figures.
@@ -126,7 +141,8 @@ def run_sweep(
             tasks under ``cells/<cell>/shards/`` and merged into the cell (equal to the
             unsharded cell bit for bit: learners are independent of their batch position).
         max_episodes: cap every cell's episode budget (a smoke test of a grid or a cluster).
-        reference_mode: run every cell in reference mode (LLR learners only).
+        reference_mode: run every cell in reference mode (LLR learners only), or the cells of
+            the algorithms named (:func:`with_settings`).
         overrides: parameters set in every cell (``LearnerParams`` or ``DeepRLParams``
             fields), e.g. ``{"smoothing_solver": "triangular"}``.
 
