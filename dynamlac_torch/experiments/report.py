@@ -89,7 +89,9 @@ def fig3_points(out: str, done: list) -> list[dict]:
                 "runs": n,
                 "paper_mean": pm,
                 "paper_half_width": ph,
-                "overlap": mean - (half or 0) <= pm + ph and pm - ph <= mean + (half or 0),
+                "overlap": _overlaps(
+                    {"mean": mean, "half_width": half}, {"mean": pm, "half_width": ph}
+                ),
             }
         )
     return points

@@ -32,7 +32,15 @@ from .files import atomic_write_text
 from .grids import BASELINE_ALGORITHMS, Cell, figure_cells
 from .runner import RunConfig, load_summary, read_curves, write_results
 
-__all__ = ["SweepError", "aggregate", "cell_config", "load_cells", "merge_shards", "run_sweep"]
+__all__ = [
+    "SweepError",
+    "aggregate",
+    "cell_config",
+    "load_cells",
+    "merge_shards",
+    "run_sweep",
+    "with_settings",
+]
 
 
 def cell_config(cell: Cell, seeds: list[int]) -> RunConfig:
