@@ -157,6 +157,7 @@ def _sweep(args: argparse.Namespace) -> int:
             max_episodes=args.max_episodes,
             reference_mode=_reference_algorithms(args.reference_mode),
             overrides=dict(args.set or ()),
+            only=args.only,
         )
     except SweepError as err:
         print(f"dynamlac sweep: error: {err}", file=sys.stderr)
@@ -373,6 +374,14 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="E",
         help="cap every cell's episode budget at E (a smoke test of a grid or a cluster)",
+    )
+    sw.add_argument(
+        "--only",
+        nargs="+",
+        default=None,
+        metavar="PATTERN",
+        help="run only the cells whose names match (shell patterns, e.g. 'dyna_sac_*_P512'); "
+        "several processes with different --only can share one --out",
     )
     sw.add_argument(
         "--reference-mode",

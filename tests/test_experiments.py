@@ -179,6 +179,18 @@ def test_tiny_sweep_end_to_end_and_skip(tmp_path):
         run_sweep("fig2a", out, seeds=3, jobs=1, progress=False, cells=TINY)
 
 
+def test_sweep_only_some_cells_shares_one_directory(tmp_path):
+    """--only: two runs with different patterns fill one sweep directory of the whole grid."""
+    out = str(tmp_path / "sw")
+    res = run_sweep("fig2a", out, seeds=1, jobs=1, progress=False, cells=TINY, only=["sac_*"])
+    assert (res["cells"], res["expected"]) == (1, 2)
+    assert not os.path.exists(os.path.join(out, "cells", "dyna_mlac_hard_P2", "summary.json"))
+    res = run_sweep("fig2a", out, seeds=1, jobs=1, progress=False, cells=TINY, only=["dyna_*"])
+    assert (res["cells"], res["expected"]) == (2, 2)
+    with pytest.raises(ValueError, match=r"^only: \['mlac_\*'\] match no cell"):
+        run_sweep("fig2a", out, seeds=1, jobs=1, progress=False, cells=TINY, only=["mlac_*"])
+
+
 def test_sweep_in_reference_mode_with_overrides(tmp_path):
     """``reference_mode`` and ``overrides`` reach every cell: each cell equals the run of its
     config by hand, and the report's mode column says ``reference``."""
@@ -306,8 +318,9 @@ def test_cli_sweep_passes_reference_mode_and_set(tmp_path, monkeypatch, capsys):
     assert seen["overrides"] == {"smoothing_solver": "triangular", "tree_rebuild_every": 3}
     main(["sweep", "fig2b", "--out", str(tmp_path), "--reference-mode", "dyna-sac", "dyna_mlac"])
     assert seen["reference_mode"] == ("dyna_sac", "dyna_mlac")
-    main(["sweep", "fig2b", "--out", str(tmp_path)])
+    main(["sweep", "fig2b", "--out", str(tmp_path), "--only", "dyna_*_P512", "sac_*"])
     assert seen["reference_mode"] is False and seen["overrides"] == {}
+    assert seen["only"] == ["dyna_*_P512", "sac_*"]
 
 
 def test_reference_mode_for_some_algorithms_only():

@@ -15,6 +15,7 @@ Finished cells are skipped; interrupted ones resume from their checkpoints.
 from __future__ import annotations
 
 import csv
+import fnmatch
 import io
 import json
 import math
@@ -96,6 +97,19 @@ def with_settings(
     return out
 
 
+def _selected(cells: list[Cell], only: Sequence[str] | None) -> list[Cell]:
+    """The cells matching a pattern of ``only`` (all for None); a pattern matching no cell
+    is an error that lists the names."""
+    if only is None:
+        return cells
+    unmatched = [p for p in only if not any(fnmatch.fnmatchcase(c.name, p) for c in cells)]
+    if unmatched:
+        raise ValueError(
+            f"only: {unmatched} match no cell of this grid; its cells are {[c.name for c in cells]}"
+        )
+    return [c for c in cells if any(fnmatch.fnmatchcase(c.name, p) for p in only)]
+
+
 def _check_sweep(out: str, meta: dict) -> None:
     path = os.path.join(out, "sweep.json")
     if os.path.exists(path):
@@ -127,6 +141,7 @@ def run_sweep(
     max_episodes: int | None = None,
     reference_mode: bool | Sequence[str] = False,
     overrides: dict | None = None,
+    only: Sequence[str] | None = None,
 ) -> dict:
     """Run (or finish) every cell of ``figure`` and write the table, report and figures.
 
@@ -153,6 +168,9 @@ def run_sweep(
             the algorithms named (:func:`with_settings`).
         overrides: parameters set in every cell (``LearnerParams`` or ``DeepRLParams``
             fields), e.g. ``{"smoothing_solver": "triangular"}``.
+        only: run only the cells whose names match one of these shell patterns (e.g.
+            ``"dyna_sac_*_P512"``); the sweep directory still describes the whole grid, so
+            processes or machines given different ``only`` share one directory.
 
     Raises:
         SweepError: some cells failed (named in the message); the others are finished and the
@@ -186,7 +204,7 @@ def run_sweep(
     )
     tasks: list[Task] = []
     sharded: dict[str, tuple[str, RunConfig, list[str]]] = {}
-    for cell in cells:
+    for cell in _selected(cells, only):
         d = os.path.join(out, "cells", cell.name)
         if load_summary(d) is not None:
             continue
