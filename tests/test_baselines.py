@@ -213,3 +213,26 @@ def test_baselines_sweep_and_comparison(tmp_path):
             },
             str(tmp_path / "cmp2"),
         )
+
+
+def test_sensitivity_check_script_runs_its_cells(tmp_path):
+    """docs/results/baselines_sensitivity/run.py: 16 cells named by their setting; one of them,
+    one learner, one episode, runs with its γ, updates per step and warm-up."""
+    import json
+    import subprocess
+    import sys
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    script = os.path.join(root, "docs", "results", "baselines_sensitivity", "run.py")
+    out = tmp_path / "sens"
+    cmd = [sys.executable, script, "--episodes", "1", "--seeds", "1", "--jobs", "1"]
+    cmd += ["--out", str(out), "--only", "torchrl_td3_hard_g97_u4_w0"]
+    subprocess.run(cmd, check=True, cwd=root, capture_output=True)
+    with open(out / "sweep.json") as f:
+        assert len(json.load(f)["cells"]) == 16
+    done = os.listdir(out / "cells")
+    assert done == ["torchrl_td3_hard_g97_u4_w0"]
+    with open(out / "cells" / done[0] / "config.json") as f:
+        config = json.load(f)
+    assert config["seeds"] == [2000]
+    assert config["overrides"] == {"gamma": 0.97, "updates_per_step": 4, "warmup_frames": 0}

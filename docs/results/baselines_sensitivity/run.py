@@ -1,6 +1,7 @@
 """The torchrl baselines' sensitivity check (issue 17, docs/comparison.rst).
 
-    python docs/results/baselines_sensitivity/run.py [--episodes 100] [--seeds 8] [--jobs 2]
+    python docs/results/baselines_sensitivity/run.py [--episodes 100] [--seeds 8] [--jobs 2] \
+        [--only PATTERN ...]
 
 Every combination of γ ∈ {0.97, 0.99}, updates per env step ∈ {1, 4} and random warm-up frames
 ∈ {0, 1000}, for both torchrl algorithms, hard setting, seeds 2000… (none of the cells' seeds),
@@ -36,6 +37,7 @@ if __name__ == "__main__":
     parser.add_argument("--seeds", type=int, default=8)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--out", default=os.path.dirname(os.path.abspath(__file__)))
+    parser.add_argument("--only", nargs="+", default=None, help="cells to run (shell patterns)")
     args = parser.parse_args()
     run_sweep(
         "baselines",
@@ -45,4 +47,5 @@ if __name__ == "__main__":
         seed0=SEED0,
         jobs=args.jobs,
         cells=cells(args.episodes),
+        only=args.only,
     )
