@@ -58,3 +58,54 @@ def test_torchrl_page_runs_as_written():
     namespace: dict = {"__name__": "docs_torchrl"}
     for block in blocks:
         exec(compile(block, "docs/torchrl.rst", "exec"), namespace)
+
+
+def _documented_commands(path: str) -> list[str]:
+    """The ``dynamlac ...`` command lines of a page's code blocks (README fences, indented rst
+    blocks), backslash continuations joined and trailing ``# comments`` dropped."""
+    with open(path) as f:
+        lines = f.read().splitlines()
+    if path.endswith(".md"):
+        code, fence = [], False
+        for line in lines:
+            if line.startswith("```"):
+                fence = not fence
+            elif fence:
+                code.append(line.strip())
+    else:  # rst: literal and code blocks are indented by three spaces or more
+        code = [line.strip() for line in lines if line.startswith("   ")]
+    commands, buf = [], ""
+    for line in code:
+        if not buf and not line.startswith("dynamlac "):
+            continue
+        buf = f"{buf} {line}" if buf else line
+        if buf.endswith("\\"):
+            buf = buf[:-1].rstrip()
+            continue
+        commands.append(buf.split(" #")[0].strip())
+        buf = ""
+    return commands
+
+
+def test_documented_commands_parse():
+    """Every ``dynamlac`` command written in README.md and docs/*.rst is accepted by the CLI's
+    parser (options renamed or removed would otherwise rot in the docs)."""
+    import glob
+    import shlex
+
+    from dynamlac_torch.cli import build_parser
+
+    pages = [
+        os.path.join(ROOT, "README.md"),
+        *sorted(glob.glob(os.path.join(ROOT, "docs", "*.rst"))),
+    ]
+    seen = 0
+    for page in pages:
+        for command in _documented_commands(page):
+            argv = shlex.split(command)[1:]
+            try:
+                build_parser().parse_args(argv)
+            except SystemExit:
+                pytest.fail(f"{os.path.relpath(page, ROOT)}: the CLI rejects {command!r}")
+            seen += 1
+    assert seen >= 20  # the pages' commands were found (README alone has 7)
