@@ -695,7 +695,10 @@ class LLR(nn.Module):
         j have already written their rows, which gives (I − L)·y' = (H − L)·y.
         """
         B, k = self.batch_size, self.k
-        eye = torch.eye(k, dtype=self.dtype, device=xk.device)
+        key = ("eye", k, xk.device)  # built once: this runs on every planning insertion
+        eye = self._consts.get(key)
+        if eye is None:
+            eye = self._consts[key] = torch.eye(k, dtype=self.dtype, device=xk.device)
         w = self._weights(dkk, vt[:, None, :].expand(-1, k, -1))  # [B, k(j), k(i)] or None
         if w is None:  # unit weights on all k rows: one fit serves every j
             s, _, _ = ops.ridge_fit(
