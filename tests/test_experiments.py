@@ -292,6 +292,54 @@ def test_fig3_claims_hold_on_the_papers_numbers_and_fail_when_broken():
     assert [holds for _, holds, _ in fig3_claims(partial)] == [None, True, None, True]
 
 
+def _fig2_done(counts: dict, mean_shift: float = 0.0) -> list:
+    """Fake finished Fig. 2a Dyna cells: the paper's mean and CI (moved by ``mean_shift``)
+    with the converged counts of ``counts`` (P → (converged, runs)), in default mode."""
+    from dynamlac_torch.experiments.grids import Cell
+    from dynamlac_torch.experiments.report import paper_fig2
+
+    done = []
+    for P, (conv, runs) in counts.items():
+        _, _, mean, lo, hi = paper_fig2("hard", "dyna_sac", P)
+        st = dict(
+            n_runs=runs,
+            n_converged=conv,
+            n_never=runs - conv,
+            converged_fraction=conv / runs,
+            mean=mean + mean_shift,
+            sd=1.0,
+            ci_low=lo + mean_shift,
+            ci_high=hi + mean_shift,
+            median=mean,
+        )
+        cell = Cell("fig2a", "dyna_sac", "hard", 30, planning_steps=P)
+        done.append((cell, {"stats": {"first_above": st}, "config": {}}))
+    return done
+
+
+def test_fig2_consistency_checks_cells_pooled_counts_and_cis():
+    from scipy.stats import fisher_exact
+
+    from dynamlac_torch.experiments.report import fig2_consistency, paper_fig2
+
+    paper = {P: paper_fig2("hard", "dyna_sac", P)[:2] for P in (8, 64, 128, 512)}
+    text = "\n".join(fig2_consistency(_fig2_done(paper)))
+    assert "p < 0.0025: none (of 4" in text and "misses the paper's: none" in text
+    pooled_paper = "P ∈ {64, 128, 512}: 75/96 against the paper's 75/96, p = 1 (consistent)"
+    assert f"pooled dyna_sac, default, {pooled_paper}" in text
+    # The committed default cells' counts at P >= 64: flagged per cell and pooled.
+    ours = {8: (31, 32), 64: (20, 32), 128: (17, 32), 512: (10, 32)}
+    text = "\n".join(fig2_consistency(_fig2_done(ours, mean_shift=100.0)))
+    p512 = fisher_exact([[10, 22], [25, 7]]).pvalue
+    assert f"dyna_sac_hard_P512 (default, p = {p512:.2g})" in text
+    assert "dyna_sac_hard_P128" not in text.split("\n")[2]  # p = 0.014 ≥ 0.0025
+    pooled = fisher_exact([[47, 49], [75, 21]]).pvalue
+    assert f"47/96 against the paper's 75/96, p = {pooled:.2g} (**inconsistent**)" in text
+    missed = ", ".join(f"dyna_sac_hard_P{P} (default)" for P in ours)
+    assert f"misses the paper's: {missed}" in text
+    assert fig2_consistency([]) == []
+
+
 def test_cli_sweep_passes_reference_mode_and_set(tmp_path, monkeypatch, capsys):
     seen = {}
 

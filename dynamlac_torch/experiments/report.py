@@ -15,6 +15,7 @@ __all__ = [
     "cell_mode",
     "end_performance",
     "fig3_claims",
+    "fig2_consistency",
     "fig3_points",
     "paper_fig2",
     "rst_table",
@@ -204,6 +205,54 @@ def _overlap(lo, hi, plo, phi) -> str:
     return "yes" if lo <= phi and plo <= hi else "**no**"
 
 
+#: per-cell and pooled Fisher p below which a converged count is inconsistent with the
+#: paper's (issue 21's criterion: a Bonferroni-like per-cell level, a plain pooled one)
+CELL_P_MIN, POOLED_P_MIN = 0.0025, 0.05
+#: the pooled rows cover the many-planning-updates regime
+POOLED_P_FROM = 64
+
+
+def fig2_consistency(done: list) -> list[str]:
+    """Markdown lines checking a Fig. 2 sweep's cells against the paper's: converged counts per
+    cell (two-sided Fisher p ≥ :data:`CELL_P_MIN`), pooled over P ≥ :data:`POOLED_P_FROM` per
+    Dyna algorithm and mode (p ≥ :data:`POOLED_P_MIN`), and overlapping first_above CIs."""
+    rows, pooled = [], {}
+    for cell, s in done:
+        p = paper_fig2(cell.setting, cell.algorithm, cell.planning_steps)
+        if p is None:
+            continue
+        fa = CellStats(**s["stats"]["first_above"])
+        pc = fisher_exact_p(fa.n_converged, fa.n_runs, p[0], p[1])
+        overlap = _overlap(fa.ci_low, fa.ci_high, p[3], p[4])
+        rows.append((cell.name, cell_mode(s), pc, overlap))
+        if cell.planning_steps is not None and cell.planning_steps >= POOLED_P_FROM:
+            key = (cell.algorithm, cell_mode(s))
+            acc = pooled.setdefault(key, [0, 0, 0, 0, []])
+            for i, v in enumerate((fa.n_converged, fa.n_runs, p[0], p[1])):
+                acc[i] += v
+            acc[4].append(cell.planning_steps)
+    if not rows:
+        return []
+    low = [f"{n} ({m}, p = {pc:.2g})" for n, m, pc, _ in rows if pc < CELL_P_MIN]
+    apart = [f"{n} ({m})" for n, m, _, ov in rows if ov == "**no**"]
+    lines = [
+        "Consistency with the paper's counts and means (two-sided Fisher exact tests; "
+        f"per cell p ≥ {CELL_P_MIN}, pooled over P ≥ {POOLED_P_FROM} p ≥ {POOLED_P_MIN}):",
+        "",
+        f"* cells with p < {CELL_P_MIN}: {', '.join(low) if low else 'none'} "
+        f"(of {len(rows)} with a published count)",
+        f"* cells whose first_above CI misses the paper's: {', '.join(apart) if apart else 'none'}",
+    ]
+    for (algo, mode), (c, n, pc, pn, ps) in sorted(pooled.items()):
+        pv = fisher_exact_p(c, n, pc, pn)
+        verdict = "consistent" if pv >= POOLED_P_MIN else "**inconsistent**"
+        lines.append(
+            f"* pooled {algo}, {mode}, P ∈ {{{', '.join(map(str, sorted(ps)))}}}: "
+            f"{c}/{n} against the paper's {pc}/{pn}, p = {pv:.2g} ({verdict})"
+        )
+    return lines
+
+
 def write_report(out: str, meta: dict, done: list, figures: list[str]) -> str:
     fig, preset, seeds = meta["figure"], meta["preset"], meta["seeds"]
     lines = [f"# {fig} — {preset} preset, {len(seeds)} seeds ({seeds[0]}…{seeds[-1]})", ""]
@@ -293,6 +342,7 @@ def write_report(out: str, meta: dict, done: list, figures: list[str]) -> str:
                 f"{st['k_in_a_row'].format()} | {st['first_above_relaxed'].format()} | "
                 f"{s['wall_time_s']:.0f} |"
             )
+        lines += ["", *fig2_consistency(done)]
     if figures:
         lines += ["", *[f"![{os.path.basename(f)}]({os.path.basename(f)})" for f in figures]]
     text = "\n".join(lines) + "\n"
