@@ -1,0 +1,125 @@
+"""Fig. 2a's Dyna cells in both modes: ``python docs/results/fig2a_reference/modes.py``.
+
+Reads the reference-mode cells of this folder — finished ones from ``cells/<cell>/`` (the sweep
+directory of ``dynamlac sweep fig2a --full --reference-mode dyna-sac dyna-mlac --set
+smoothing_solver=triangular --only ...``), running ones from ``partial/<cell>.csv`` (learner,
+seed, episode, return) — and the default cells of ``docs/results/fig2a``, and writes
+``modes.rst``: per cell the learners that reach −1700 (``first_above``) within the episodes run
+in reference mode, their mean rise time [95% CI], the default cell's count within the same
+episodes, the two-sided Fisher exact p of the two, and (for finished cells) the paper's count
+and p. The pooled rows add the finished cells at P ≥ 64 of each algorithm (issue 21's rule:
+per cell p ≥ 0.0025, pooled p ≥ 0.05 against the paper).
+"""
+
+import csv
+import os
+
+import torch
+
+from dynamlac_torch.experiments.files import atomic_write_text
+from dynamlac_torch.experiments.grids import PAPER_FIG2
+from dynamlac_torch.experiments.report import POOLED_P_FROM, rst_table
+from dynamlac_torch.experiments.runner import load_summary, read_curves
+from dynamlac_torch.experiments.stats import cell_stats, first_above, fisher_exact_p
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+DEFAULT = os.path.join(HERE, "..", "fig2a", "cells")
+THRESHOLD = -1700.0
+#: The authors' Java agent (the repository's HEAD) on our plant: (converged, runs), issue 21.
+JAVA = {("dyna_sac", 128): (19, 32), ("dyna_sac", 512): (11, 16)}
+ALGOS = ("dyna_sac", "dyna_mlac")
+PS = (64, 128, 256, 512)
+BUDGET = {64: 50, 128: 50, 256: 40, 512: 30}
+
+
+def _partial(path: str) -> torch.Tensor:
+    """[B, E] greedy returns of a running cell's ``partial/<cell>.csv``."""
+    rows: dict[int, dict[int, float]] = {}
+    with open(path) as f:
+        for r in csv.DictReader(f):
+            rows.setdefault(int(r["learner"]), {})[int(r["episode"])] = float(r["return"])
+    E = min(len(v) for v in rows.values())
+    return torch.tensor([[rows[b][e + 1] for e in range(E)] for b in sorted(rows)])
+
+
+def _curves(cell: str) -> tuple[torch.Tensor, bool] | None:
+    """A reference-mode cell's curves and whether it finished, or None if it has none."""
+    d = os.path.join(HERE, "cells", cell)
+    if load_summary(d, warn=False) is not None:
+        return read_curves(d), True
+    p = os.path.join(HERE, "partial", f"{cell}.csv")
+    return (_partial(p), False) if os.path.exists(p) else None
+
+
+def _conv(c: torch.Tensor) -> int:
+    return int((c >= THRESHOLD).any(1).sum())
+
+
+def _mean(c: torch.Tensor) -> str:
+    st = cell_stats([first_above(r.tolist(), THRESHOLD) for r in c])
+    if st.mean is None:
+        return "–"
+    ci = "" if st.ci_low is None else f" [{st.ci_low:.1f}, {st.ci_high:.1f}]"
+    return f"{st.mean:.1f}{ci}"
+
+
+def main() -> str:
+    rows, pooled = [], {}
+    for algo in ALGOS:
+        for P in PS:
+            cell = f"{algo}_hard_P{P}"
+            got = _curves(cell)
+            if got is None:
+                continue
+            ref, finished = got
+            B, E = ref.shape
+            base = read_curves(os.path.join(DEFAULT, cell))[:, :E]
+            r, d = _conv(ref), _conv(base)
+            pc, pn, pm, plo, phi = PAPER_FIG2["hard"][algo][P]
+            java = JAVA.get((algo, P))
+            paper = f"{pc}/{pn}, {pm:.1f} [{plo:.1f}, {phi:.1f}]"
+            if finished:
+                paper += f", p = {fisher_exact_p(r, B, pc, pn):.2g}"
+                if P >= POOLED_P_FROM:
+                    acc = pooled.setdefault(algo, [0, 0, 0, 0, []])
+                    for i, v in enumerate((r, B, pc, pn)):
+                        acc[i] += v
+                    acc[4].append(P)
+            rows.append(
+                (
+                    f"{algo} P = {P}",
+                    f"{E} of {BUDGET[P]}" + ("" if finished else " (running)"),
+                    f"{r}/{B}",
+                    _mean(ref),
+                    f"{d}/{base.shape[0]}, p = {fisher_exact_p(r, B, d, base.shape[0]):.2g}",
+                    "–" if java is None else f"{java[0]}/{java[1]}, "
+                    f"p = {fisher_exact_p(r, B, *java):.2g}",
+                    paper,
+                )
+            )
+    header = (
+        "cell",
+        "episodes run",
+        "reference: converged",
+        "rise time",
+        "default, same episodes",
+        "Java agent, our plant",
+        "paper (full budget)",
+    )
+    text = rst_table(header, rows)
+    lines = []
+    for algo, (c, n, pc, pn, ps) in pooled.items():
+        p = fisher_exact_p(c, n, pc, pn)
+        lines.append(
+            f"* pooled {algo}, reference mode, finished cells P ∈ "
+            f"{{{', '.join(map(str, ps))}}}: {c}/{n} against the paper's {pc}/{pn}, "
+            f"p = {p:.2g}"
+        )
+    if lines:
+        text += "\n" + "\n".join(lines) + "\n"
+    atomic_write_text(os.path.join(HERE, "modes.rst"), text)
+    return text
+
+
+if __name__ == "__main__":
+    print(main())
