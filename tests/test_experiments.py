@@ -340,6 +340,16 @@ def test_fig2_consistency_checks_cells_pooled_counts_and_cis():
     assert fig2_consistency([]) == []
 
 
+def test_figure_legend_names_the_cells_mode():
+    from dynamlac_torch.experiments.plots import ours_label
+
+    done = _fig2_done({64: (20, 32), 128: (17, 32)})
+    assert ours_label("dyna_sac", done) == "dyna_sac (ours)"
+    done[1][1]["config"]["reference_mode"] = True
+    assert ours_label("dyna_sac", done) == "dyna_sac (ours, reference)"
+    assert ours_label("dyna_mlac", done) == "dyna_mlac (ours)"
+
+
 def test_cli_sweep_passes_reference_mode_and_set(tmp_path, monkeypatch, capsys):
     seen = {}
 

@@ -13,11 +13,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from .files import atomic_path  # noqa: E402
 from .grids import PAPER_FIG2, PAPER_FIG3, PAPER_NON_DYNA  # noqa: E402
-from .report import end_performance  # noqa: E402
+from .report import cell_mode, end_performance  # noqa: E402
 from .runner import read_curves  # noqa: E402
 from .stats import CellStats  # noqa: E402
 
-__all__ = ["plot_sweep", "save_figure"]
+__all__ = ["ours_label", "plot_sweep", "save_figure"]
 
 COLORS = {"dyna_sac": "tab:blue", "dyna_mlac": "tab:red", "sac": "tab:blue", "mlac": "tab:red"}
 
@@ -29,11 +29,19 @@ def save_figure(fig, path: str) -> str:
     return path
 
 
+def ours_label(algo: str, done: list) -> str:
+    """Legend entry of our curve of ``algo``: ``dyna_sac (ours)``, with the cells' modes other
+    than the default added (``dyna_sac (ours, reference)``)."""
+    modes = sorted({cell_mode(s) for c, s in done if c.algorithm == algo} - {"default"})
+    return f"{algo} (ours{''.join(', ' + m for m in modes)})"
+
+
 def plot_fig2(out: str, meta: dict, done: list) -> str:
     by = {(c.algorithm, c.planning_steps): CellStats(**s["stats"]["first_above"]) for c, s in done}
     setting = done[0][0].setting
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11.5, 4.2))
     for algo in ("dyna_sac", "dyna_mlac"):
+        mine = ours_label(algo, done)
         # Second panel: the converged fraction per P, ours next to the paper's.
         ours = [
             (0 if P is None else math.log2(P), st.n_converged / st.n_runs)
@@ -41,7 +49,7 @@ def plot_fig2(out: str, meta: dict, done: list) -> str:
             if a == algo or (P is None and a == PAPER_NON_DYNA[algo])
         ]
         if ours:
-            ax2.plot(*zip(*ours, strict=True), "-o", color=COLORS[algo], label=f"{algo} (ours)")
+            ax2.plot(*zip(*ours, strict=True), "-o", color=COLORS[algo], label=mine)
         paper2 = PAPER_FIG2[setting][algo]
         ax2.plot(
             [math.log2(q) for q in sorted(paper2)],
@@ -60,7 +68,7 @@ def plot_fig2(out: str, meta: dict, done: list) -> str:
                 pts.append((math.log2(P), st))
         if pts:
             x = [p[0] for p in pts]
-            ax.plot(x, [p[1].mean for p in pts], "-o", color=COLORS[algo], label=f"{algo} (ours)")
+            ax.plot(x, [p[1].mean for p in pts], "-o", color=COLORS[algo], label=mine)
             lo = [p[1].ci_low if p[1].ci_low is not None else p[1].mean for p in pts]
             hi = [p[1].ci_high if p[1].ci_high is not None else p[1].mean for p in pts]
             ax.fill_between(x, lo, hi, color=COLORS[algo], alpha=0.2)
