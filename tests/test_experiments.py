@@ -167,6 +167,7 @@ def test_tiny_sweep_end_to_end_and_skip(tmp_path):
     with open(os.path.join(out, "report.md")) as f:
         report = f.read()
     assert "| sac | – | 3 |" in report and "130.6 [112.7, 148.5]" in report
+    assert "a quick sweep's budgets are shorter than the paper's" in report
     stamps = {
         c.name: os.path.getmtime(os.path.join(out, "cells", c.name, "summary.json")) for c in TINY
     }

@@ -342,7 +342,13 @@ def write_report(out: str, meta: dict, done: list, figures: list[str]) -> str:
                 f"{st['k_in_a_row'].format()} | {st['first_above_relaxed'].format()} | "
                 f"{s['wall_time_s']:.0f} |"
             )
-        lines += ["", *fig2_consistency(done)]
+        check = fig2_consistency(done)
+        if check and preset != "full":
+            check[0] += (
+                f" — a {preset} sweep's budgets are shorter than the paper's, so its counts "
+                "cannot match them"
+            )
+        lines += ["", *check]
     if figures:
         lines += ["", *[f"![{os.path.basename(f)}]({os.path.basename(f)})" for f in figures]]
     text = "\n".join(lines) + "\n"
