@@ -14,8 +14,8 @@ from .stats import CellStats, fisher_exact_p
 __all__ = [
     "cell_mode",
     "end_performance",
-    "fig3_claims",
     "fig2_consistency",
+    "fig3_claims",
     "fig3_points",
     "paper_fig2",
     "rst_table",
@@ -344,9 +344,9 @@ def write_report(out: str, meta: dict, done: list, figures: list[str]) -> str:
             )
         check = fig2_consistency(done)
         if check and preset != "full":
-            check[0] += (
+            check[0] = check[0].removesuffix(":") + (
                 f" — a {preset} sweep's budgets are shorter than the paper's, so its counts "
-                "cannot match them"
+                "cannot match them:"
             )
         lines += ["", *check]
     if figures:
