@@ -18,6 +18,7 @@ __all__ = [
     "fig3_claims",
     "fig3_points",
     "paper_fig2",
+    "pool_counts",
     "rst_table",
     "write_report",
 ]
@@ -212,6 +213,17 @@ CELL_P_MIN, POOLED_P_MIN = 0.0025, 0.05
 POOLED_P_FROM = 64
 
 
+def pool_counts(pooled: dict, key, planning_steps: int | None, counts: tuple) -> None:
+    """Add one cell's (converged, runs, paper converged, paper runs) to ``pooled[key]`` (the
+    four sums and the list of P) if it is in the pooled regime, P ≥ :data:`POOLED_P_FROM`."""
+    if planning_steps is None or planning_steps < POOLED_P_FROM:
+        return
+    acc = pooled.setdefault(key, [0, 0, 0, 0, []])
+    for i, v in enumerate(counts):
+        acc[i] += v
+    acc[4].append(planning_steps)
+
+
 def fig2_consistency(done: list) -> list[str]:
     """Markdown lines checking a Fig. 2 sweep's cells against the paper's: converged counts per
     cell (two-sided Fisher p ≥ :data:`CELL_P_MIN`), pooled over P ≥ :data:`POOLED_P_FROM` per
@@ -225,12 +237,8 @@ def fig2_consistency(done: list) -> list[str]:
         pc = fisher_exact_p(fa.n_converged, fa.n_runs, p[0], p[1])
         overlap = _overlap(fa.ci_low, fa.ci_high, p[3], p[4])
         rows.append((cell.name, cell_mode(s), pc, overlap))
-        if cell.planning_steps is not None and cell.planning_steps >= POOLED_P_FROM:
-            key = (cell.algorithm, cell_mode(s))
-            acc = pooled.setdefault(key, [0, 0, 0, 0, []])
-            for i, v in enumerate((fa.n_converged, fa.n_runs, p[0], p[1])):
-                acc[i] += v
-            acc[4].append(cell.planning_steps)
+        key = (cell.algorithm, cell_mode(s))
+        pool_counts(pooled, key, cell.planning_steps, (fa.n_converged, fa.n_runs, p[0], p[1]))
     if not rows:
         return []
     low = [f"{n} ({m}, p = {pc:.2g})" for n, m, pc, _ in rows if pc < CELL_P_MIN]

@@ -18,7 +18,7 @@ import torch
 
 from dynamlac_torch.experiments.files import atomic_write_text
 from dynamlac_torch.experiments.grids import PAPER_FIG2
-from dynamlac_torch.experiments.report import POOLED_P_FROM, rst_table
+from dynamlac_torch.experiments.report import pool_counts, rst_table
 from dynamlac_torch.experiments.runner import load_summary, read_curves
 from dynamlac_torch.experiments.stats import cell_stats, first_above, fisher_exact_p
 
@@ -80,11 +80,7 @@ def main() -> str:
             paper = f"{pc}/{pn}, {pm:.1f} [{plo:.1f}, {phi:.1f}]"
             if finished:
                 paper += f", p = {fisher_exact_p(r, B, pc, pn):.2g}"
-                if P >= POOLED_P_FROM:
-                    acc = pooled.setdefault(algo, [0, 0, 0, 0, []])
-                    for i, v in enumerate((r, B, pc, pn)):
-                        acc[i] += v
-                    acc[4].append(P)
+                pool_counts(pooled, algo, P, (r, B, pc, pn))
             rows.append(
                 (
                     f"{algo} P = {P}",
@@ -92,8 +88,9 @@ def main() -> str:
                     f"{r}/{B}",
                     _mean(ref),
                     f"{d}/{base.shape[0]}, p = {fisher_exact_p(r, B, d, base.shape[0]):.2g}",
-                    "–" if java is None else f"{java[0]}/{java[1]}, "
-                    f"p = {fisher_exact_p(r, B, *java):.2g}",
+                    "–"
+                    if java is None
+                    else f"{java[0]}/{java[1]}, p = {fisher_exact_p(r, B, *java):.2g}",
                     paper,
                 )
             )
