@@ -26,6 +26,17 @@ ARMS = {
         reference_mode=True,
         overrides={"smoothing_solver": "triangular"},
     ),
+    # Session 10: is the reference arm's 14/16 at Dyna-MLAC P = 128 (seeds 1000–1015, loop
+    # solver) against the 32-seed reference cell's 20/32 (seeds 0–31, triangular) the solver or
+    # the seeds? The same seeds with the triangular solver, and with the defaults.
+    "dyna_mlac_P128_reference_triangular": dict(
+        algorithm="dyna_mlac",
+        planning_steps=128,
+        episodes=50,
+        reference_mode=True,
+        overrides={"smoothing_solver": "triangular"},
+    ),
+    "dyna_mlac_P128_default": dict(algorithm="dyna_mlac", planning_steps=128, episodes=50),
     "dyna_sac_P128_reference": dict(
         algorithm="dyna_sac", planning_steps=128, episodes=50, reference_mode=True
     ),
