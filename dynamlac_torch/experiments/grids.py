@@ -5,7 +5,15 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-__all__ = ["FIGURES", "PAPER_FIG2", "PAPER_FIG3", "THRESHOLDS", "Cell", "figure_cells"]
+__all__ = [
+    "FIGURES",
+    "JAVA_AGENT_HARD",
+    "PAPER_FIG2",
+    "PAPER_FIG3",
+    "THRESHOLDS",
+    "Cell",
+    "figure_cells",
+]
 
 #: Rise-time threshold on the greedy return per setting (spec §13.4): hard ±1.5 V, normal ±3 V.
 THRESHOLDS = {"hard": -1700.0, "normal": -1000.0}
@@ -35,6 +43,11 @@ FIG3_K = {
     "critic": (2, 2, 2, 3, 5, 10, 20, 40),
     "model": (2, 3, 5, 10, 10, 20, 20, 40),
 }
+
+# The authors' Java agent (amoliu/rl at HEAD, rebuilt outside this repository) run on this
+# package's plant with its drivers' settings, hard setting: (algorithm, P) -> (converged, runs)
+# within the paper's episode budget (issue 21's measurement; docs/reproduction.rst).
+JAVA_AGENT_HARD = {("dyna_sac", 128): (19, 32), ("dyna_sac", 512): (11, 16)}
 
 # Published rise times (first_above): (converged, runs, mean, ci_low, ci_high); P = 1 is the
 # plotted 2^0 point, i.e. the SAC / MLAC value (spec §14.1, §14.2).

@@ -19,6 +19,7 @@ import sys
 import torch
 
 from dynamlac_torch.experiments.files import atomic_write_text
+from dynamlac_torch.experiments.grids import JAVA_AGENT_HARD as JAVA
 from dynamlac_torch.experiments.grids import PAPER_FIG2
 from dynamlac_torch.experiments.report import rst_table
 from dynamlac_torch.experiments.runner import curves_csv, read_curves
@@ -28,8 +29,6 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 FIG2A = os.path.join(HERE, "..", "fig2a", "cells")
 SEEDS = tuple(range(1000, 1016))
 SEEDS_B = tuple(range(1016, 1032))
-#: The authors' Java agent (the repository's HEAD) on our plant: (converged, runs).
-JAVA = {("dyna_sac", 128): (19, 32), ("dyna_sac", 512): (11, 16)}
 ORDER = (
     "dyna_sac_P128_reference",
     "dyna_sac_P128_stale_tree",
@@ -37,6 +36,8 @@ ORDER = (
     "dyna_sac_P512_reference",
     "dyna_mlac_P128_before_planning",
     "dyna_mlac_P128_reference",
+    "dyna_mlac_P128_reference_triangular",
+    "dyna_mlac_P128_default",
     "dyna_sac_P512_halved",
     "dyna_sac_P512_halved_b",
 )

@@ -17,6 +17,7 @@ import os
 import torch
 
 from dynamlac_torch.experiments.files import atomic_write_text
+from dynamlac_torch.experiments.grids import JAVA_AGENT_HARD as JAVA
 from dynamlac_torch.experiments.grids import PAPER_FIG2
 from dynamlac_torch.experiments.report import pool_counts, rst_table
 from dynamlac_torch.experiments.runner import load_summary, read_curves
@@ -25,8 +26,6 @@ from dynamlac_torch.experiments.stats import cell_stats, first_above, fisher_exa
 HERE = os.path.dirname(os.path.abspath(__file__))
 DEFAULT = os.path.join(HERE, "..", "fig2a", "cells")
 THRESHOLD = -1700.0
-#: The authors' Java agent (the repository's HEAD) on our plant: (converged, runs), issue 21.
-JAVA = {("dyna_sac", 128): (19, 32), ("dyna_sac", 512): (11, 16)}
 ALGOS = ("dyna_sac", "dyna_mlac")
 PS = (64, 128, 256, 512)
 BUDGET = {64: 50, 128: 50, 256: 40, 512: 30}
