@@ -37,6 +37,7 @@ ARMS = {
         overrides={"smoothing_solver": "triangular"},
     ),
     "dyna_mlac_P128_default": dict(algorithm="dyna_mlac", planning_steps=128, episodes=50),
+    "dyna_sac_P128_default": dict(algorithm="dyna_sac", planning_steps=128, episodes=50),
     "dyna_sac_P128_reference": dict(
         algorithm="dyna_sac", planning_steps=128, episodes=50, reference_mode=True
     ),

@@ -32,6 +32,7 @@ SEEDS_B = tuple(range(1016, 1032))
 ORDER = (
     "dyna_sac_P128_reference",
     "dyna_sac_P128_stale_tree",
+    "dyna_sac_P128_default",
     "dyna_sac_P512_stale_tree",
     "dyna_sac_P512_reference",
     "dyna_mlac_P128_before_planning",
