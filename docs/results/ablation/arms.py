@@ -17,25 +17,7 @@ ARMS = {
     "dyna_sac_P512_reference": dict(
         algorithm="dyna_sac", planning_steps=512, episodes=30, reference_mode=True
     ),
-    # reference_mode with the sequential smoothing solved at once (same recurrence, rounding
-    # apart; about 2× cheaper at P = 512): the P = 512 reference arm in a session's time.
-    "dyna_sac_P512_reference_triangular": dict(
-        algorithm="dyna_sac",
-        planning_steps=512,
-        episodes=30,
-        reference_mode=True,
-        overrides={"smoothing_solver": "triangular"},
-    ),
-    # Session 10: is the reference arm's 14/16 at Dyna-MLAC P = 128 (seeds 1000–1015, loop
-    # solver) against the 32-seed reference cell's 20/32 (seeds 0–31, triangular) the solver or
-    # the seeds? The same seeds with the triangular solver, and with the defaults.
-    "dyna_mlac_P128_reference_triangular": dict(
-        algorithm="dyna_mlac",
-        planning_steps=128,
-        episodes=50,
-        reference_mode=True,
-        overrides={"smoothing_solver": "triangular"},
-    ),
+    # Session 10: same-seed controls of the P = 128 arms (is their gain the mode or the seeds?).
     "dyna_mlac_P128_default": dict(algorithm="dyna_mlac", planning_steps=128, episodes=50),
     "dyna_sac_P128_default": dict(algorithm="dyna_sac", planning_steps=128, episodes=50),
     "dyna_sac_P128_reference": dict(
@@ -69,6 +51,11 @@ ARMS = {
         planner_overrides={"sim_actor_lr": 0.015, "sim_critic_lr": 0.15},
     ),
 }
+# A reference arm with the sequential smoothing solved at once (same recurrence, rounding apart;
+# about 2× cheaper at P = 512): the P = 512 arm in a session's time, and (session 10) whether
+# the solver or the seeds separate the Dyna-MLAC P = 128 arm (loop) from its 32-seed cell.
+for _arm in ("dyna_sac_P512_reference", "dyna_mlac_P128_reference"):
+    ARMS[f"{_arm}_triangular"] = dict(ARMS[_arm], overrides={"smoothing_solver": "triangular"})
 SEEDS = tuple(range(1000, 1016))
 
 if __name__ == "__main__":
