@@ -2,13 +2,14 @@
 
 Reads the reference-mode cells of this folder — finished ones from ``cells/<cell>/`` (the sweep
 directory of ``dynamlac sweep fig2a --full --reference-mode dyna-sac dyna-mlac --set
-smoothing_solver=triangular --only ...``), running ones from ``partial/<cell>.csv`` (learner,
+smoothing_solver=triangular --only ...``), sharded ones still running from their finished
+shards (``cells/<cell>/shards/``), others still running from ``partial/<cell>.csv`` (learner,
 seed, episode, return) — and the default cells of ``docs/results/fig2a``, and writes
 ``modes.rst``: per cell the learners that reach −1700 (``first_above``) within the episodes run
-in reference mode, their mean rise time [95% CI], the default cell's count within the same
-episodes, the two-sided Fisher exact p of the two, and (for finished cells) the paper's count
-and p. The pooled rows add the finished cells at P ≥ 64 of each algorithm (issue 21's rule:
-per cell p ≥ 0.0025, pooled p ≥ 0.05 against the paper).
+in reference mode, their mean rise time [95% CI], the default cell's count on the same seeds
+within the same episodes, the two-sided Fisher exact p of the two, and (for finished cells)
+the paper's count and p. The pooled rows add the finished cells at P ≥ 64 of each algorithm
+(issue 21's rule: per cell p ≥ 0.0025, pooled p ≥ 0.05 against the paper).
 """
 
 import csv
@@ -31,23 +32,49 @@ PS = (64, 128, 256, 512)
 BUDGET = {64: 50, 128: 50, 256: 40, 512: 30}
 
 
-def _partial(path: str) -> torch.Tensor:
-    """[B, E] greedy returns of a running cell's ``partial/<cell>.csv``."""
+def _partial(path: str) -> tuple[torch.Tensor, list[int]]:
+    """[B, E] greedy returns of a running cell's ``partial/<cell>.csv``, and its B seeds."""
     rows: dict[int, dict[int, float]] = {}
+    seeds: dict[int, int] = {}
     with open(path) as f:
         for r in csv.DictReader(f):
             rows.setdefault(int(r["learner"]), {})[int(r["episode"])] = float(r["return"])
+            seeds[int(r["learner"])] = int(r["seed"])
     E = min(len(v) for v in rows.values())
-    return torch.tensor([[rows[b][e + 1] for e in range(E)] for b in sorted(rows)])
+    order = sorted(rows)
+    return torch.tensor([[rows[b][e + 1] for e in range(E)] for b in order]), [
+        seeds[b] for b in order
+    ]
 
 
-def _curves(cell: str) -> tuple[torch.Tensor, bool] | None:
-    """A reference-mode cell's curves and whether it finished, or None if it has none."""
+def _finished_shards(d: str) -> tuple[torch.Tensor, list[int]] | None:
+    """The curves and seeds of a sharded cell's finished shards (``cells/<cell>/shards/``), in
+    seed order, or None if none has finished."""
+    root = os.path.join(d, "shards")
+    done = []
+    for name in sorted(os.listdir(root)) if os.path.isdir(root) else []:
+        sd = os.path.join(root, name)
+        summary = load_summary(sd, warn=False)
+        if summary is not None:
+            done.append((summary["config"]["seeds"], read_curves(sd)))
+    if not done:
+        return None
+    done.sort(key=lambda t: t[0][0])
+    return torch.cat([c for _, c in done]), [s for seeds, _ in done for s in seeds]
+
+
+def _curves(cell: str) -> tuple[torch.Tensor, list[int], bool] | None:
+    """A reference-mode cell's curves [B, E], their seeds and whether the cell finished, or
+    None if it has none: a finished cell, else its finished shards, else its curves so far."""
     d = os.path.join(HERE, "cells", cell)
-    if load_summary(d, warn=False) is not None:
-        return read_curves(d), True
+    summary = load_summary(d, warn=False)
+    if summary is not None:
+        return read_curves(d), list(summary["config"]["seeds"]), True
+    shards = _finished_shards(d)
+    if shards is not None:
+        return (*shards, False)
     p = os.path.join(HERE, "partial", f"{cell}.csv")
-    return (_partial(p), False) if os.path.exists(p) else None
+    return (*_partial(p), False) if os.path.exists(p) else None
 
 
 def _conv(c: torch.Tensor) -> int:
@@ -70,9 +97,10 @@ def main() -> str:
             got = _curves(cell)
             if got is None:
                 continue
-            ref, finished = got
+            ref, seeds, finished = got
             B, E = ref.shape
-            base = read_curves(os.path.join(DEFAULT, cell))[:, :E]
+            # The default cell over the same seeds (its rows are seeds 0-31 in order) and episodes.
+            base = read_curves(os.path.join(DEFAULT, cell))[seeds, :E]
             r, d = _conv(ref), _conv(base)
             pc, pn, pm, plo, phi = PAPER_FIG2["hard"][algo][P]
             java = JAVA.get((algo, P))
@@ -83,7 +111,7 @@ def main() -> str:
             rows.append(
                 (
                     f"{algo} P = {P}",
-                    f"{E} of {BUDGET[P]}" + ("" if finished else " (running)"),
+                    f"{E} of {BUDGET[P]}" + ("" if finished else f" (running; {B} of 32 seeds)"),
                     f"{r}/{B}",
                     _mean(ref),
                     f"{d}/{base.shape[0]}, p = {fisher_exact_p(r, B, d, base.shape[0]):.2g}",
