@@ -154,6 +154,7 @@ def _sweep(args: argparse.Namespace) -> int:
             address=args.address,
             retries=args.retries,
             shard_seeds=args.shard_seeds,
+            shard_index=args.shard_index,
             max_episodes=args.max_episodes,
             reference_mode=_reference_algorithms(args.reference_mode),
             overrides=dict(args.set or ()),
@@ -367,6 +368,15 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="N",
         help="split each cell's seeds into shards of N learners (separate tasks, merged)",
+    )
+    sw.add_argument(
+        "--shard-index",
+        type=_nonnegative_int,
+        nargs="+",
+        default=None,
+        metavar="I",
+        help="with --shard-seeds: run only shards I ... (0-based, in seed order) of each "
+        "selected cell, e.g. $SLURM_ARRAY_TASK_ID; the last to finish merges the cell",
     )
     sw.add_argument(
         "--max-episodes",

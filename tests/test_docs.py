@@ -102,7 +102,8 @@ def test_documented_commands_parse():
     seen = 0
     for page in pages:
         for command in _documented_commands(page):
-            argv = shlex.split(command)[1:]
+            # In a SLURM array job the task index is an integer (docs/cluster.rst).
+            argv = shlex.split(command.replace("$SLURM_ARRAY_TASK_ID", "0"))[1:]
             try:
                 build_parser().parse_args(argv)
             except SystemExit:

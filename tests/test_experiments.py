@@ -380,6 +380,11 @@ def test_cli_sweep_passes_reference_mode_and_set(tmp_path, monkeypatch, capsys):
     main(["sweep", "fig2b", "--out", str(tmp_path), "--only", "dyna_*_P512", "sac_*"])
     assert seen["reference_mode"] is False and seen["overrides"] == {}
     assert seen["only"] == ["dyna_*_P512", "sac_*"]
+    assert seen["shard_index"] is None
+    main(
+        ["sweep", "fig2a", "--out", str(tmp_path), "--shard-seeds", "8", "--shard-index", "1", "3"]
+    )
+    assert seen["shard_seeds"] == 8 and seen["shard_index"] == [1, 3]
 
 
 def test_reference_mode_for_some_algorithms_only():
@@ -534,6 +539,45 @@ def test_sharded_sweep_equals_unsharded_locally(tmp_path):
         assert b.pop("shards") == 2
         a.pop("wall_time_s"), b.pop("wall_time_s")
         assert a == b, c.name
+
+
+def test_shard_index_runs_only_its_shards_and_the_last_merges(tmp_path):
+    """--shard-index: two sittings, each running one shard of every cell, leave the first's
+    cells unmerged and the second's merged — equal to a sweep run in one go."""
+    from dynamlac_torch.experiments.runner import load_summary
+
+    one, split = str(tmp_path / "one"), str(tmp_path / "split")
+    run_sweep("fig2a", one, seeds=2, jobs=1, progress=False, cells=TINY, shard_seeds=1)
+    res = run_sweep(
+        "fig2a", split, seeds=2, jobs=1, progress=False, cells=TINY, shard_seeds=1, shard_index=[1]
+    )
+    assert res["cells"] == 0
+    for c in TINY:
+        shards = os.path.join(split, "cells", c.name, "shards")
+        assert load_summary(os.path.join(shards, "seeds_1-1")) is not None
+        assert not os.path.exists(os.path.join(shards, "seeds_0-0"))
+    res = run_sweep(
+        "fig2a", split, seeds=2, jobs=1, progress=False, cells=TINY, shard_seeds=1, shard_index=[0]
+    )
+    assert res["cells"] == 2
+    for name in ("rise_times.csv",) + tuple(f"cells/{c.name}/curves.csv" for c in TINY):
+        with open(os.path.join(one, name)) as f, open(os.path.join(split, name)) as g:
+            assert f.read() == g.read(), name
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"shard_index": [0]}, "give shard_seeds"),
+        ({"shard_seeds": 1, "shard_index": [-1]}, "shard_index"),
+        ({"shard_seeds": 1, "shard_index": [2]}, r"shard_index must be in \[0, 1\].*got 2"),
+    ],
+)
+def test_bad_shard_index_is_refused_before_anything_is_written(tmp_path, kwargs, match):
+    out = tmp_path / "sw"
+    with pytest.raises(ValueError, match=match):
+        run_sweep("fig2a", str(out), seeds=2, jobs=1, progress=False, cells=TINY, **kwargs)
+    assert not out.exists()
 
 
 def test_a_failing_cell_is_named_and_the_others_finish(tmp_path):

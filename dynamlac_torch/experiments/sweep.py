@@ -138,6 +138,7 @@ def run_sweep(
     address: str | None = None,
     retries: int = 3,
     shard_seeds: int | None = None,
+    shard_index: Sequence[int] | None = None,
     max_episodes: int | None = None,
     reference_mode: bool | Sequence[str] = False,
     overrides: dict | None = None,
@@ -163,6 +164,9 @@ def run_sweep(
         shard_seeds: split each cell's seeds into shards of this many learners, run as separate
             tasks under ``cells/<cell>/shards/`` and merged into the cell (equal to the
             unsharded cell bit for bit: learners are independent of their batch position).
+        shard_index: with ``shard_seeds``, run only these shards (0-based, in seed order) of
+            each selected cell — one SLURM array task's share, or what fits one sitting; the
+            process that finds all of a cell's shards finished merges them.
         max_episodes: cap every cell's episode budget (a smoke test of a grid or a cluster).
         reference_mode: run every cell in reference mode (LLR learners only), or the cells of
             the algorithms named (:func:`with_settings`).
@@ -185,6 +189,11 @@ def run_sweep(
         import_ray()  # a missing extra is an error before anything is written
     if shard_seeds is not None:
         check_int("shard_seeds", shard_seeds, 1)
+    if shard_index is not None:
+        if shard_seeds is None:
+            raise ValueError("shard_index selects shards of shard_seeds learners: give shard_seeds")
+        for i in shard_index:
+            check_int("shard_index", i, 0)
     cells = figure_cells(figure, preset) if cells is None else list(cells)
     if max_episodes is not None:
         check_int("max_episodes", max_episodes, 1)
@@ -192,6 +201,15 @@ def run_sweep(
     if reference_mode or overrides:
         cells = with_settings(cells, reference_mode=reference_mode, overrides=overrides)
     seed_list = list(range(seed0, seed0 + seeds))
+    # Checked before anything is written: a bad selection leaves no directory behind.
+    selected = _selected(cells, only)
+    if shard_index is not None:
+        n_shards = max(-(-len(c.seeds(seed_list)) // shard_seeds) for c in selected)
+        if max(shard_index) >= n_shards:
+            raise ValueError(
+                f"shard_index must be in [0, {n_shards - 1}]: the selected cells have at most "
+                f"{n_shards} shards of {shard_seeds} learners, got {max(shard_index)}"
+            )
     os.makedirs(os.path.join(out, "cells"), exist_ok=True)
     _check_sweep(
         out,
@@ -204,20 +222,21 @@ def run_sweep(
     )
     tasks: list[Task] = []
     sharded: dict[str, tuple[str, RunConfig, list[str]]] = {}
-    for cell in _selected(cells, only):
+    for cell in selected:
         d = os.path.join(out, "cells", cell.name)
         if load_summary(d) is not None:
             continue
         cell_seeds = cell.seeds(seed_list)
         if shard_seeds is None or shard_seeds >= len(cell_seeds):
-            tasks.append(Task(cell.name, cell_config(cell, cell_seeds).to_dict(), d))
+            if shard_index is None or 0 in shard_index:
+                tasks.append(Task(cell.name, cell_config(cell, cell_seeds).to_dict(), d))
             continue
         shard_dirs = []
-        for k in range(0, len(cell_seeds), shard_seeds):
+        for j, k in enumerate(range(0, len(cell_seeds), shard_seeds)):
             chunk = cell_seeds[k : k + shard_seeds]
             sd = os.path.join(d, "shards", f"seeds_{chunk[0]}-{chunk[-1]}")
             shard_dirs.append(sd)
-            if load_summary(sd) is None:
+            if load_summary(sd) is None and (shard_index is None or j in shard_index):
                 name = f"{cell.name} seeds {chunk[0]}-{chunk[-1]}"
                 tasks.append(Task(name, cell_config(cell, chunk).to_dict(), sd))
         sharded[cell.name] = (d, cell_config(cell, cell_seeds), shard_dirs)
