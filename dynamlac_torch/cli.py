@@ -190,6 +190,21 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _status(args: argparse.Namespace) -> int:
+    from dataclasses import asdict
+
+    from .experiments.status import status_table, sweep_status
+
+    for i, d in enumerate(args.dirs):
+        rows = sweep_status(d)
+        if args.json:
+            items = [asdict(r) | {"total": r.total, "eta_s": r.eta_s} for r in rows]
+            print(json.dumps({"dir": d, "runs": items}))
+        else:
+            print(("\n" if i else "") + f"## {d}\n\n{status_table(rows)}")
+    return 0
+
+
 def _compare(args: argparse.Namespace) -> int:
     import os
 
@@ -419,6 +434,18 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=text, description=text)
         p.add_argument("dir", help="sweep output directory")
         p.set_defaults(func=func)
+
+    st = sub.add_parser(
+        "status",
+        help="how far sweeps or runs have got (finished, in progress, not started)",
+        description="For each sweep (or train) directory: one row per cell — finished, in "
+        "progress or not started, learner-episodes done, wall time, cost per learner-episode "
+        "and the core time left at that cost — with the shards of unfinished cells; read "
+        "from the result files and checkpoints, nothing is run.",
+    )
+    st.add_argument("dirs", nargs="+", metavar="DIR", help="sweep or train output directories")
+    st.add_argument("--json", action="store_true", help="one JSON object per directory")
+    st.set_defaults(func=_status)
 
     cmp_ = sub.add_parser(
         "compare",
