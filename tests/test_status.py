@@ -75,6 +75,7 @@ def test_sweep_status_counts_every_cell_and_shard(tmp_path):
     # The cell counts its shards against its whole budget: shard 0-0 never started.
     assert (cell.state, cell.done, cell.total, cell.shard_of) == ("in progress", 3, 6, None)
     assert cell.wall_time_s == shard.wall_time_s
+    assert cell.updated_s_ago is None  # no unfinished shard is writing
     d = rows["dyna_mlac_hard_P2"]
     assert (d.state, d.done, d.total, d.eta_s) == ("not started", 0, 4, None)
 

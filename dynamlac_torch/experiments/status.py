@@ -185,7 +185,12 @@ def sweep_status(out: str, *, now: float | None = None) -> list[RunProgress]:
             # The cell's budget against what its shards did; never-started shards add nothing.
             done = sum(s.done for s in shards)
             state = "in progress" if done else "not started"
-            ages = [s.updated_s_ago for s in shards if s.updated_s_ago is not None]
+            # Only unfinished shards say whether the cell is still being worked on.
+            ages = [
+                s.updated_s_ago
+                for s in shards
+                if s.state != "finished" and s.updated_s_ago is not None
+            ]
             wall = sum(s.wall_time_s for s in shards)
             age = min(ages) if ages else None
             row = RunProgress(cell.name, d, learners, cell.episodes, done, wall, state, age)
