@@ -76,12 +76,13 @@ def test_sweep_status_counts_every_cell_and_shard(tmp_path):
     assert (cell.state, cell.done, cell.total, cell.shard_of) == ("in progress", 3, 6, None)
     assert cell.wall_time_s == shard.wall_time_s
     assert cell.updated_s_ago is None  # no unfinished shard is writing
+    assert cell.reached == shard.reached is not None
     d = rows["dyna_mlac_hard_P2"]
-    assert (d.state, d.done, d.total, d.eta_s) == ("not started", 0, 4, None)
+    assert (d.state, d.done, d.total, d.eta_s, d.reached) == ("not started", 0, 4, None, None)
 
     table = status_table(list(rows.values()))
     assert "| mlac_hard | in progress | 2 × 4 | 50% |" in table
-    assert "| dyna_mlac_hard_P2 | not started | 2 × 2 | 0% | – | – | – | – |" in table
+    assert "| dyna_mlac_hard_P2 | not started | 2 × 2 | 0% | – | – | – | – | – |" in table
     # Shard rows are not counted twice: 6 + 4 + 3 + 0 of 6 + 8 + 6 + 4.
     assert table.splitlines()[-1] == "1 of 4 runs finished; 13 of 24 learner-episodes (54%)."
 
@@ -103,13 +104,34 @@ def test_status_of_a_train_directory_and_a_baseline(tmp_path):
     assert row.wall_time_s == sum(state["learner_wall_s"]) + state["current"]["wall_time"]
 
 
+def test_reached_counts_learners_at_the_threshold_so_far(tmp_path):
+    """An unfinished run counts the learners whose greedy return reached the setting's
+    threshold (−1700 at ±1.5 V) in the episodes done; a finished one its converged count."""
+    d = tmp_path / "m"
+    run_interrupted(RunConfig("mlac", "hard", 3, (0, 1, 2)), d, after=2)
+    state = torch.load(d / "checkpoint.pt", weights_only=True)
+    # Episode 3 is not done: a value there must not count.
+    state["curves"] = torch.tensor(
+        [[-1800.0, -1700.0, 0.0], [-1900.0, -1701.0, 0.0], [-1650.0, -2500.0, 0.0]],
+        dtype=torch.float64,
+    )
+    torch.save(state, d / "checkpoint.pt")
+    (row,) = sweep_status(str(d))
+    assert (row.state, row.done, row.reached) == ("in progress", 6, 2)
+    assert "| m | in progress | 3 × 3 | 67% | 2/3 |" in status_table([row])
+    f = tmp_path / "f"
+    summary = run(RunConfig("dyna_mlac", "hard", 3, (0, 1), planning_steps=4), str(f))
+    (row,) = sweep_status(str(f))
+    assert row.reached == summary["stats"]["first_above"]["n_converged"]
+
+
 def test_unreadable_checkpoint_and_bad_directories(tmp_path):
     d = tmp_path / "r"
     run_interrupted(RunConfig("sac", "hard", 3, (0,)), d, after=1)
     (d / "checkpoint.pt").write_bytes(b"not a checkpoint")
     with pytest.warns(UserWarning, match=r"cannot read '.*checkpoint\.pt'"):
         row = run_progress(str(d))
-    assert (row.state, row.done, row.eta_s) == ("unreadable", 0, None)
+    assert (row.state, row.done, row.eta_s, row.reached) == ("unreadable", 0, None, None)
     with pytest.raises(FileNotFoundError, match="neither a sweep directory"):
         sweep_status(str(tmp_path))
     with pytest.raises(FileNotFoundError, match="no such directory"):

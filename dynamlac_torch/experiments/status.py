@@ -21,7 +21,8 @@ from dataclasses import dataclass
 import torch
 
 from .grids import Cell
-from .runner import load_summary
+from .runner import RunConfig, load_summary
+from .stats import first_above
 
 __all__ = ["RunProgress", "run_progress", "status_table", "sweep_status"]
 
@@ -42,6 +43,10 @@ class RunProgress:
         updated_s_ago: seconds since the newest result file or checkpoint was written (None
             when there is none): a large value on a run meant to be running says it stopped.
         shard_of: for a shard's row, the cell it belongs to (None otherwise).
+        reached: learners whose greedy return has reached the run's threshold so far (the
+            paper's ``first_above`` rule; for a finished run its converged count), None when
+            nothing ran or the checkpoint does not load. An unfinished run's count can only
+            grow.
     """
 
     name: str
@@ -53,6 +58,7 @@ class RunProgress:
     state: str
     updated_s_ago: float | None = None
     shard_of: str | None = None
+    reached: int | None = None
 
     @property
     def total(self) -> int:
@@ -76,19 +82,26 @@ class RunProgress:
         return None if per is None else per * (self.total - self.done)
 
 
-def _checkpoint_progress(path: str, episodes: int) -> tuple[int, float] | None:
-    """(learner-episodes done, wall time) from a run's ``checkpoint.pt``; None if it does not
-    load. LLR runs train their learners as one batch; torchrl's deep baselines one after
-    another (finished learners plus the current one's episodes)."""
+def _checkpoint_progress(
+    path: str, episodes: int, threshold: float
+) -> tuple[int, float, int] | None:
+    """(learner-episodes done, wall time, learners that reached ``threshold``) from a run's
+    ``checkpoint.pt``; None if it does not load. LLR runs train their learners as one batch;
+    torchrl's deep baselines one after another (finished learners plus the current one's
+    episodes)."""
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
         if "finished" in state:  # a deep baseline's checkpoint
             current = state.get("current") or {}
-            done = len(state["finished"]) * episodes + len(current.get("curve", ()))
+            curves = [list(c) for c in state["finished"]] + [list(current.get("curve", ()))]
+            done = sum(len(c) for c in curves)
             wall = float(sum(state["learner_wall_s"])) + float(current.get("wall_time", 0.0))
-            return done, wall
-        learners = len(state["config"]["seeds"])
-        return int(state["episodes_done"]) * learners, float(state["wall_time"])
+        else:
+            e = int(state["episodes_done"])
+            curves = state["curves"][:, :e].tolist()
+            done, wall = e * len(curves), float(state["wall_time"])
+        reached = sum(first_above(c, threshold) is not None for c in curves)
+        return done, wall, reached
     except Exception as err:  # report it; never fail the whole status on one file
         warnings.warn(
             f"cannot read {path!r} ({type(err).__name__}); the runner would start that run again",
@@ -126,23 +139,28 @@ def run_progress(
         with open(cfg_path) as f:
             cfg = json.load(f)
         learners, episodes = len(cfg["seeds"]), int(cfg["episodes"])
+        threshold = RunConfig.from_dict(cfg).threshold
     elif learners is None or episodes is None:
         raise FileNotFoundError(
             f"{run_dir!r} is neither a sweep directory (no sweep.json) nor a run directory "
             "(no config.json)"
         )
+    else:  # the runner writes config.json before anything else: nothing ran here
+        return RunProgress(name, run_dir, learners, episodes, 0, 0.0, "not started", None, shard_of)
     files = [os.path.join(run_dir, f) for f in ("summary.json", "checkpoint.pt", "config.json")]
     age = _age(files, now)
     summary = load_summary(run_dir, warn=False)
+    reached = None
     if summary is not None:
         done, wall, state = learners * episodes, float(summary["wall_time_s"]), "finished"
+        reached = int(summary["stats"]["first_above"]["n_converged"])
     elif os.path.exists(ckpt := os.path.join(run_dir, "checkpoint.pt")):
-        got = _checkpoint_progress(ckpt, episodes)
-        done, wall = (0, 0.0) if got is None else got
+        got = _checkpoint_progress(ckpt, episodes, threshold)
+        done, wall, reached = (0, 0.0, None) if got is None else got
         state = "unreadable" if got is None else "in progress"
     else:
         done, wall, state = 0, 0.0, "not started"
-    return RunProgress(name, run_dir, learners, episodes, done, wall, state, age, shard_of)
+    return RunProgress(name, run_dir, learners, episodes, done, wall, state, age, shard_of, reached)
 
 
 def _shard_progress(cell_dir: str, cell_name: str, now: float) -> list[RunProgress]:
@@ -193,7 +211,11 @@ def sweep_status(out: str, *, now: float | None = None) -> list[RunProgress]:
             ]
             wall = sum(s.wall_time_s for s in shards)
             age = min(ages) if ages else None
-            row = RunProgress(cell.name, d, learners, cell.episodes, done, wall, state, age)
+            counts = [s.reached for s in shards if s.reached is not None]
+            reached = sum(counts) if counts else None
+            row = RunProgress(
+                cell.name, d, learners, cell.episodes, done, wall, state, age, reached=reached
+            )
         rows.append(row)
         rows.extend(shards)
     return rows
@@ -213,9 +235,9 @@ def status_table(rows: list[RunProgress]) -> str:
     """A Markdown table of ``rows`` and a line with the totals over the runs (shard rows are
     counted in their cell's row, not again)."""
     lines = [
-        "| run | state | learners × episodes | done | wall | s per learner-episode | "
-        "core time left (at that cost) | last written |",
-        "|---|---|---|---|---|---|---|---|",
+        "| run | state | learners × episodes | done | reached threshold | wall | "
+        "s per learner-episode | core time left (at that cost) | last written |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         per = r.seconds_per_learner_episode
@@ -225,10 +247,12 @@ def status_table(rows: list[RunProgress]) -> str:
         ago = None
         if r.state != "finished" and r.updated_s_ago is not None:
             ago = f"{_duration(r.updated_s_ago)} ago"
+        reached = "–" if r.reached is None else f"{r.reached}/{r.learners}"
+        wall = _duration(r.wall_time_s if r.done else None)
         lines.append(
             f"| {r.name} | {r.state} | {r.learners} × {r.episodes} | {r.fraction:.0%} | "
-            f"{_duration(r.wall_time_s if r.done else None)} | "
-            f"{'–' if per is None else f'{per:.2f}'} | {_duration(eta)} | {ago or '–'} |"
+            f"{reached} | {wall} | {'–' if per is None else f'{per:.2f}'} | {_duration(eta)} | "
+            f"{ago or '–'} |"
         )
     cells = [r for r in rows if r.shard_of is None]
     finished = sum(r.state == "finished" for r in cells)
