@@ -10,7 +10,13 @@ from conftest import run_interrupted
 
 from dynamlac_torch.cli import main
 from dynamlac_torch.experiments import Cell, RunConfig, run, run_sweep
-from dynamlac_torch.experiments.status import run_progress, status_table, sweep_status
+from dynamlac_torch.experiments.runner import read_curves
+from dynamlac_torch.experiments.status import (
+    curves_so_far,
+    run_progress,
+    status_table,
+    sweep_status,
+)
 
 CELLS = [
     Cell("fig2a", "sac", "hard", 3),
@@ -102,6 +108,12 @@ def test_status_of_a_train_directory_and_a_baseline(tmp_path):
     (row,) = sweep_status(str(b))
     assert (row.state, row.done, row.total) == ("in progress", 4, 6)
     assert row.wall_time_s == sum(state["learner_wall_s"]) + state["current"]["wall_time"]
+    curves, seeds = curves_so_far(str(b))
+    assert [len(c) for c in curves] == [3, 1] and seeds == [0, 1]
+    assert curves[0] == [float(x) for x in state["finished"][0]]
+    assert curves[1] == [float(x) for x in state["current"]["curve"]]
+    curves, seeds = curves_so_far(str(d))  # finished: its curves.csv
+    assert seeds == [0, 1, 2] and curves == read_curves(str(d)).tolist()
 
 
 def test_reached_counts_learners_at_the_threshold_so_far(tmp_path):
@@ -116,6 +128,12 @@ def test_reached_counts_learners_at_the_threshold_so_far(tmp_path):
         dtype=torch.float64,
     )
     torch.save(state, d / "checkpoint.pt")
+    curves, seeds = curves_so_far(str(d))
+    assert seeds == [0, 1, 2] and curves == [
+        [-1800.0, -1700.0],
+        [-1900.0, -1701.0],
+        [-1650.0, -2500.0],
+    ]
     (row,) = sweep_status(str(d))
     assert (row.state, row.done, row.reached) == ("in progress", 6, 2)
     assert "| m | in progress | 3 × 3 | 67% | 2/3 |" in status_table([row])

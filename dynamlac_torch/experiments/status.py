@@ -21,10 +21,17 @@ from dataclasses import dataclass
 import torch
 
 from .grids import Cell
-from .runner import RunConfig, load_summary
+from .runner import RunConfig, load_summary, read_curves
 from .stats import first_above
 
-__all__ = ["RunProgress", "run_progress", "status_table", "sweep_status"]
+__all__ = [
+    "RunProgress",
+    "checkpoint_curves",
+    "curves_so_far",
+    "run_progress",
+    "status_table",
+    "sweep_status",
+]
 
 
 @dataclass(frozen=True)
@@ -82,32 +89,60 @@ class RunProgress:
         return None if per is None else per * (self.total - self.done)
 
 
-def _checkpoint_progress(
-    path: str, episodes: int, threshold: float
-) -> tuple[int, float, int] | None:
+def checkpoint_curves(path: str) -> tuple[list[list[float]], float]:
+    """The greedy-return curves so far and the wall time in seconds from a run's
+    ``checkpoint.pt``: one list per learner that has started, in seed order — LLR runs train
+    their learners as one batch (all of them, the same length); torchrl's deep baselines one
+    after another (the finished learners', then the current one's).
+
+    Raises:
+        Exception: whatever ``torch.load`` raises for a file that is not a checkpoint, or
+            KeyError for one of another layout.
+    """
+    state = torch.load(path, map_location="cpu", weights_only=True)
+    if "finished" in state:  # a deep baseline's checkpoint
+        current = state.get("current") or {}
+        curves = [list(map(float, c)) for c in state["finished"]]
+        if current.get("curve"):
+            curves.append(list(map(float, current["curve"])))
+        wall = float(sum(state["learner_wall_s"])) + float(current.get("wall_time", 0.0))
+        return curves, wall
+    e = int(state["episodes_done"])
+    return state["curves"][:, :e].tolist(), float(state["wall_time"])
+
+
+def curves_so_far(run_dir: str) -> tuple[list[list[float]], list[int]]:
+    """A run's greedy-return curves so far, one list per learner that has started, and those
+    learners' seeds: a finished run's ``curves.csv``, else its latest checkpoint's curves
+    (both empty when nothing ran).
+
+    Raises:
+        FileNotFoundError: ``run_dir`` holds no ``config.json``.
+    """
+    with open(os.path.join(run_dir, "config.json")) as f:
+        seeds = list(json.load(f)["seeds"])
+    if load_summary(run_dir, warn=False) is not None:
+        return read_curves(run_dir).tolist(), seeds
+    ckpt = os.path.join(run_dir, "checkpoint.pt")
+    if not os.path.exists(ckpt):
+        return [], []
+    curves, _ = checkpoint_curves(ckpt)
+    return curves, seeds[: len(curves)]
+
+
+def _checkpoint_progress(path: str, threshold: float) -> tuple[int, float, int] | None:
     """(learner-episodes done, wall time, learners that reached ``threshold``) from a run's
-    ``checkpoint.pt``; None if it does not load. LLR runs train their learners as one batch;
-    torchrl's deep baselines one after another (finished learners plus the current one's
-    episodes)."""
+    ``checkpoint.pt``; None (and a warning) if it does not load."""
     try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
-        if "finished" in state:  # a deep baseline's checkpoint
-            current = state.get("current") or {}
-            curves = [list(c) for c in state["finished"]] + [list(current.get("curve", ()))]
-            done = sum(len(c) for c in curves)
-            wall = float(sum(state["learner_wall_s"])) + float(current.get("wall_time", 0.0))
-        else:
-            e = int(state["episodes_done"])
-            curves = state["curves"][:, :e].tolist()
-            done, wall = e * len(curves), float(state["wall_time"])
-        reached = sum(first_above(c, threshold) is not None for c in curves)
-        return done, wall, reached
+        curves, wall = checkpoint_curves(path)
     except Exception as err:  # report it; never fail the whole status on one file
         warnings.warn(
             f"cannot read {path!r} ({type(err).__name__}); the runner would start that run again",
             stacklevel=3,
         )
         return None
+    reached = sum(first_above(c, threshold) is not None for c in curves)
+    return sum(len(c) for c in curves), wall, reached
 
 
 def _age(paths: list[str], now: float) -> float | None:
@@ -155,7 +190,7 @@ def run_progress(
         done, wall, state = learners * episodes, float(summary["wall_time_s"]), "finished"
         reached = int(summary["stats"]["first_above"]["n_converged"])
     elif os.path.exists(ckpt := os.path.join(run_dir, "checkpoint.pt")):
-        got = _checkpoint_progress(ckpt, episodes, threshold)
+        got = _checkpoint_progress(ckpt, threshold)
         done, wall, reached = (0, 0.0, None) if got is None else got
         state = "unreadable" if got is None else "in progress"
     else:

@@ -3,8 +3,9 @@
 Reads the reference-mode cells of this folder — finished ones from ``cells/<cell>/`` (the sweep
 directory of ``dynamlac sweep fig2a --full --reference-mode dyna-sac dyna-mlac --set
 smoothing_solver=triangular --only ...``), sharded ones still running from their finished
-shards (``cells/<cell>/shards/``), others still running from ``partial/<cell>.csv`` (learner,
-seed, episode, return) — and the default cells of ``docs/results/fig2a``, and writes
+shards (``cells/<cell>/shards/``) or, while none has finished, from the shards' checkpoints
+over the episodes all of them have run, others still running from ``partial/<cell>.csv``
+(learner, seed, episode, return) — and the default cells of ``docs/results/fig2a``, and writes
 ``modes.rst``: per cell the learners that reach −1700 (``first_above``) within the episodes run
 in reference mode, their mean rise time [95% CI], the default cell's count on the same seeds
 within the same episodes, the two-sided Fisher exact p of the two, and (for finished cells)
@@ -23,6 +24,7 @@ from dynamlac_torch.experiments.grids import PAPER_FIG2
 from dynamlac_torch.experiments.report import pool_counts, rst_table
 from dynamlac_torch.experiments.runner import load_summary, read_curves
 from dynamlac_torch.experiments.stats import cell_stats, first_above, fisher_exact_p
+from dynamlac_torch.experiments.status import curves_so_far
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 DEFAULT = os.path.join(HERE, "..", "fig2a", "cells")
@@ -63,6 +65,26 @@ def _finished_shards(d: str) -> tuple[torch.Tensor, list[int]] | None:
     return torch.cat([c for _, c in done]), [s for seeds, _ in done for s in seeds]
 
 
+def _running_shards(d: str) -> tuple[torch.Tensor, list[int]] | None:
+    """The curves so far and seeds of a sharded cell none of whose shards has finished, from
+    the shards' checkpoints (parked in the repository between sessions, PLAN.md session 12),
+    cut to the episodes every shard has run; None if there are none."""
+    root = os.path.join(d, "shards")
+    got = []
+    for name in sorted(os.listdir(root)) if os.path.isdir(root) else []:
+        sd = os.path.join(root, name)
+        if os.path.exists(os.path.join(sd, "config.json")):
+            curves, seeds = curves_so_far(sd)
+            if curves:
+                got.append((seeds, curves))
+    if not got:
+        return None
+    got.sort(key=lambda t: t[0][0])
+    E = min(len(c) for _, curves in got for c in curves)
+    rows = [c[:E] for _, curves in got for c in curves]
+    return torch.tensor(rows, dtype=torch.float64), [s for seeds, _ in got for s in seeds]
+
+
 def _curves(cell: str) -> tuple[torch.Tensor, list[int], bool] | None:
     """A reference-mode cell's curves [B, E], their seeds and whether the cell finished, or
     None if it has none: a finished cell, else its finished shards, else its curves so far."""
@@ -73,6 +95,9 @@ def _curves(cell: str) -> tuple[torch.Tensor, list[int], bool] | None:
     shards = _finished_shards(d)
     if shards is not None:
         return (*shards, False)
+    running = _running_shards(d)
+    if running is not None:
+        return (*running, False)
     p = os.path.join(HERE, "partial", f"{cell}.csv")
     return (*_partial(p), False) if os.path.exists(p) else None
 
