@@ -9,7 +9,7 @@ import torch
 from conftest import run_interrupted
 
 from dynamlac_torch.cli import main
-from dynamlac_torch.experiments import Cell, RunConfig, run, run_sweep
+from dynamlac_torch.experiments import Cell, RunConfig, aggregate, run, run_sweep
 from dynamlac_torch.experiments.runner import read_curves
 from dynamlac_torch.experiments.status import (
     curves_so_far,
@@ -92,6 +92,16 @@ def test_sweep_status_counts_every_cell_and_shard(tmp_path):
     # Shard rows are not counted twice: 6 + 4 + 3 + 0 of 6 + 8 + 6 + 4.
     assert table.splitlines()[-1] == "1 of 4 runs finished; 13 of 24 learner-episodes (54%)."
 
+    # The report carries the same table without the clock-dependent column.
+    aggregate(out)
+    with open(os.path.join(out, "report.md")) as f:
+        report = f.read()
+    progress = report[report.index("## Progress") :]
+    assert status_table(sweep_status(out), last_written=False) in progress
+    assert (
+        "last written" not in progress and "| mlac_hard | in progress | 2 × 4 | 50% |" in progress
+    )
+
 
 def test_status_of_a_train_directory_and_a_baseline(tmp_path):
     """A `dynamlac train` directory is one run; a torchrl baseline's checkpoint counts its
@@ -150,6 +160,11 @@ def test_unreadable_checkpoint_and_bad_directories(tmp_path):
     with pytest.warns(UserWarning, match=r"cannot read '.*checkpoint\.pt'"):
         row = run_progress(str(d))
     assert (row.state, row.done, row.eta_s, row.reached) == ("unreadable", 0, None, None)
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "config.json").write_text('{"algorithm": "mlac"}')
+    with pytest.warns(UserWarning, match=r"cannot read '.*config\.json' \(KeyError\)"):
+        row = run_progress(str(tmp_path / "other"))
+    assert (row.state, row.done, row.reached) == ("unreadable", 0, None)
     with pytest.raises(FileNotFoundError, match="neither a sweep directory"):
         sweep_status(str(tmp_path))
     with pytest.raises(FileNotFoundError, match="no such directory"):

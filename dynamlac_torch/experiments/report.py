@@ -357,6 +357,19 @@ def write_report(out: str, meta: dict, done: list, figures: list[str]) -> str:
                 "cannot match them:"
             )
         lines += ["", *check]
+    from .status import status_table, sweep_status
+
+    lines += [
+        "",
+        "## Progress",
+        "",
+        "Every cell of the grid: finished, in progress (from its checkpoint or its shards') or "
+        "not started, with its cost so far (`dynamlac status` adds when an unfinished run last "
+        "wrote).",
+        "",
+        # Quiet: an unreadable file shows as such in the table (the sweep warns where it runs).
+        status_table(sweep_status(out, warn=False), last_written=False),
+    ]
     if figures:
         lines += ["", *[f"![{os.path.basename(f)}]({os.path.basename(f)})" for f in figures]]
     text = "\n".join(lines) + "\n"

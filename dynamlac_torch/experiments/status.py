@@ -45,8 +45,9 @@ class RunProgress:
         episodes: learning episodes per learner (the budget).
         done: learner-episodes finished (≤ ``learners × episodes``).
         wall_time_s: wall time those took, in seconds (the runs' own clocks; 0 when none ran).
-        state: ``"finished"``, ``"in progress"``, ``"not started"`` or ``"unreadable"``
-            (a checkpoint that does not load; the runner would start that run again).
+        state: ``"finished"``, ``"in progress"``, ``"not started"`` or ``"unreadable"`` (a
+            checkpoint that does not load, which the runner would start again; or a
+            ``config.json`` that is not a run's, where the runner refuses to run).
         updated_s_ago: seconds since the newest result file or checkpoint was written (None
             when there is none): a large value on a run meant to be running says it stopped.
         shard_of: for a shard's row, the cell it belongs to (None otherwise).
@@ -130,16 +131,18 @@ def curves_so_far(run_dir: str) -> tuple[list[list[float]], list[int]]:
     return curves, seeds[: len(curves)]
 
 
-def _checkpoint_progress(path: str, threshold: float) -> tuple[int, float, int] | None:
+def _checkpoint_progress(path: str, threshold: float, warn: bool) -> tuple[int, float, int] | None:
     """(learner-episodes done, wall time, learners that reached ``threshold``) from a run's
-    ``checkpoint.pt``; None (and a warning) if it does not load."""
+    ``checkpoint.pt``; None (and, with ``warn``, a warning) if it does not load."""
     try:
         curves, wall = checkpoint_curves(path)
     except Exception as err:  # report it; never fail the whole status on one file
-        warnings.warn(
-            f"cannot read {path!r} ({type(err).__name__}); the runner would start that run again",
-            stacklevel=3,
-        )
+        if warn:
+            warnings.warn(
+                f"cannot read {path!r} ({type(err).__name__}); the runner would start that "
+                "run again",
+                stacklevel=3,
+            )
         return None
     reached = sum(first_above(c, threshold) is not None for c in curves)
     return sum(len(c) for c in curves), wall, reached
@@ -158,8 +161,10 @@ def run_progress(
     learners: int | None = None,
     episodes: int | None = None,
     now: float | None = None,
+    warn: bool = True,
 ) -> RunProgress:
-    """The progress of one run directory (``shard_of``: the cell, for a shard).
+    """The progress of one run directory (``shard_of``: the cell, for a shard); a file that
+    does not load makes the row ``"unreadable"`` and, with ``warn``, a warning that names it.
 
     ``learners`` and ``episodes`` give the budget of a run whose ``config.json`` is not written
     yet (a cell of a sweep that has not started); otherwise they are read from it.
@@ -171,10 +176,19 @@ def run_progress(
     name = os.path.basename(os.path.normpath(run_dir)) if name is None else name
     cfg_path = os.path.join(run_dir, "config.json")
     if os.path.exists(cfg_path):
-        with open(cfg_path) as f:
-            cfg = json.load(f)
-        learners, episodes = len(cfg["seeds"]), int(cfg["episodes"])
-        threshold = RunConfig.from_dict(cfg).threshold
+        try:
+            with open(cfg_path) as f:
+                cfg = json.load(f)
+            learners, episodes = len(cfg["seeds"]), int(cfg["episodes"])
+            threshold = RunConfig.from_dict(cfg).threshold
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            # Another program's directory, or a damaged file: the runner refuses to run there.
+            if warn:
+                warnings.warn(f"cannot read {cfg_path!r} ({type(err).__name__})", stacklevel=2)
+            age = _age([cfg_path], now)
+            return RunProgress(
+                name, run_dir, learners or 0, episodes or 0, 0, 0.0, "unreadable", age, shard_of
+            )
     elif learners is None or episodes is None:
         raise FileNotFoundError(
             f"{run_dir!r} is neither a sweep directory (no sweep.json) nor a run directory "
@@ -190,7 +204,7 @@ def run_progress(
         done, wall, state = learners * episodes, float(summary["wall_time_s"]), "finished"
         reached = int(summary["stats"]["first_above"]["n_converged"])
     elif os.path.exists(ckpt := os.path.join(run_dir, "checkpoint.pt")):
-        got = _checkpoint_progress(ckpt, threshold)
+        got = _checkpoint_progress(ckpt, threshold, warn)
         done, wall, reached = (0, 0.0, None) if got is None else got
         state = "unreadable" if got is None else "in progress"
     else:
@@ -198,7 +212,7 @@ def run_progress(
     return RunProgress(name, run_dir, learners, episodes, done, wall, state, age, shard_of, reached)
 
 
-def _shard_progress(cell_dir: str, cell_name: str, now: float) -> list[RunProgress]:
+def _shard_progress(cell_dir: str, cell_name: str, now: float, warn: bool) -> list[RunProgress]:
     shards_dir = os.path.join(cell_dir, "shards")
     if not os.path.isdir(shards_dir):
         return []
@@ -207,12 +221,13 @@ def _shard_progress(cell_dir: str, cell_name: str, now: float) -> list[RunProgre
         d = os.path.join(shards_dir, sub)
         if os.path.exists(os.path.join(d, "config.json")):
             label = sub.replace("seeds_", "seeds ", 1)
-            rows.append(run_progress(d, name=f"{cell_name} {label}", shard_of=cell_name, now=now))
+            name = f"{cell_name} {label}"
+            rows.append(run_progress(d, name=name, shard_of=cell_name, now=now, warn=warn))
     # in seed order (directory names sort as text, seeds as numbers)
     return sorted(rows, key=lambda r: int(r.name.rsplit(" ", 1)[1].split("-")[0]))
 
 
-def sweep_status(out: str, *, now: float | None = None) -> list[RunProgress]:
+def sweep_status(out: str, *, now: float | None = None, warn: bool = True) -> list[RunProgress]:
     """One row per cell of the sweep in ``out`` (in ``sweep.json``'s order), each followed by
     the rows of its shards while the cell is unfinished; for a directory without
     ``sweep.json`` (a ``dynamlac train`` output) its one run.
@@ -225,15 +240,17 @@ def sweep_status(out: str, *, now: float | None = None) -> list[RunProgress]:
     if not os.path.exists(meta_path):
         if not os.path.isdir(out):
             raise FileNotFoundError(f"no such directory: {out!r}")
-        return [run_progress(out, now=now)]
+        return [run_progress(out, now=now, warn=warn)]
     with open(meta_path) as f:
         meta = json.load(f)
     rows: list[RunProgress] = []
     for cell in (Cell.from_dict(c) for c in meta["cells"]):
         d = os.path.join(out, "cells", cell.name)
         learners = len(cell.seeds(meta["seeds"]))
-        row = run_progress(d, name=cell.name, learners=learners, episodes=cell.episodes, now=now)
-        shards = [] if row.state == "finished" else _shard_progress(d, cell.name, now)
+        row = run_progress(
+            d, name=cell.name, learners=learners, episodes=cell.episodes, now=now, warn=warn
+        )
+        shards = [] if row.state == "finished" else _shard_progress(d, cell.name, now, warn)
         if shards:
             # The cell's budget against what its shards did; never-started shards add nothing.
             done = sum(s.done for s in shards)
@@ -266,13 +283,17 @@ def _duration(seconds: float | None) -> str:
     return f"{seconds / 3600:.1f} h"
 
 
-def status_table(rows: list[RunProgress]) -> str:
+def status_table(rows: list[RunProgress], *, last_written: bool = True) -> str:
     """A Markdown table of ``rows`` and a line with the totals over the runs (shard rows are
-    counted in their cell's row, not again)."""
-    lines = [
+    counted in their cell's row, not again). ``last_written=False`` leaves out the one column
+    that depends on the clock (for a report that must not change while nothing runs)."""
+    header = (
         "| run | state | learners × episodes | done | reached threshold | wall | "
-        "s per learner-episode | core time left (at that cost) | last written |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "s per learner-episode | core time left (at that cost) |"
+    )
+    lines = [
+        header + (" last written |" if last_written else ""),
+        "|---|---|---|---|---|---|---|---|" + ("---|" if last_written else ""),
     ]
     for r in rows:
         per = r.seconds_per_learner_episode
@@ -286,8 +307,8 @@ def status_table(rows: list[RunProgress]) -> str:
         wall = _duration(r.wall_time_s if r.done else None)
         lines.append(
             f"| {r.name} | {r.state} | {r.learners} × {r.episodes} | {r.fraction:.0%} | "
-            f"{reached} | {wall} | {'–' if per is None else f'{per:.2f}'} | {_duration(eta)} | "
-            f"{ago or '–'} |"
+            f"{reached} | {wall} | {'–' if per is None else f'{per:.2f}'} | {_duration(eta)} |"
+            + (f" {ago or '–'} |" if last_written else "")
         )
     cells = [r for r in rows if r.shard_of is None]
     finished = sum(r.state == "finished" for r in cells)
