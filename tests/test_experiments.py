@@ -21,7 +21,8 @@ from dynamlac_torch.experiments import (
     run,
     run_sweep,
 )
-from dynamlac_torch.experiments.sweep import SweepError, with_settings
+from dynamlac_torch.experiments.runner import load_summary
+from dynamlac_torch.experiments.sweep import SweepError, cell_config, with_settings
 
 # ---------------------------------------------------------------------------------------------
 # Rise-time rules on synthetic curves.
@@ -578,6 +579,33 @@ def test_bad_shard_index_is_refused_before_anything_is_written(tmp_path, kwargs,
     with pytest.raises(ValueError, match=match):
         run_sweep("fig2a", str(out), seeds=2, jobs=1, progress=False, cells=TINY, **kwargs)
     assert not out.exists()
+
+
+def test_work_another_shard_layout_would_not_resume_is_refused(tmp_path):
+    """A cell's started shards are never silently redone: a rerun without --shard-seeds, or
+    with another size, is refused before anything is written; an unsharded run in progress
+    refuses sharding; a finished cell is skipped whatever the layout."""
+    out = str(tmp_path / "sw")
+    kw = dict(seeds=2, jobs=1, progress=False, cells=TINY[:1])
+    run_sweep("fig2a", out, shard_seeds=1, shard_index=[1], **kw)
+    cell = os.path.join(out, "cells", TINY[0].name)
+    before = sorted(os.listdir(cell))
+    for shard_seeds, what in ((None, "an unsharded run"), (2, "shards of 2")):
+        with pytest.raises(
+            ValueError,
+            match=rf"cell 'sac_hard' has shards started .*\(seeds_1-1\) that {what} would "
+            r"not resume; rerun with shard_seeds \(--shard-seeds\) 1",
+        ):
+            run_sweep("fig2a", out, shard_seeds=shard_seeds, **kw)
+    assert sorted(os.listdir(cell)) == before  # nothing new (no unsharded config.json)
+    run_sweep("fig2a", out, shard_seeds=1, **kw)  # the same layout finishes and merges it
+    assert load_summary(cell) is not None
+    run_sweep("fig2a", out, **kw)  # finished: skipped, whatever the layout
+
+    other = str(tmp_path / "other")
+    run_interrupted(cell_config(TINY[0], [0, 1]), os.path.join(other, "cells", "sac_hard"))
+    with pytest.raises(ValueError, match="has an unsharded run in progress"):
+        run_sweep("fig2a", other, shard_seeds=1, **kw)
 
 
 def test_a_failing_cell_is_named_and_the_others_finish(tmp_path):

@@ -123,6 +123,47 @@ def _check_sweep(out: str, meta: dict) -> None:
     atomic_write_text(path, json.dumps(meta, indent=2) + "\n")
 
 
+def _shard_names(cell_seeds: list[int], shard_seeds: int | None) -> set[str]:
+    """The shard directory names of a cell split into shards of ``shard_seeds`` learners
+    (none when it runs unsharded)."""
+    if shard_seeds is None or shard_seeds >= len(cell_seeds):
+        return set()
+    chunks = [cell_seeds[k : k + shard_seeds] for k in range(0, len(cell_seeds), shard_seeds)]
+    return {f"seeds_{c[0]}-{c[-1]}" for c in chunks}
+
+
+def _check_shard_layout(
+    out: str, cell: Cell, cell_seeds: list[int], shard_seeds: int | None
+) -> None:
+    """Refuse to run an unfinished cell whose work so far another layout would not resume —
+    shards started with another ``shard_seeds``, or an unsharded run when sharding — so it is
+    never silently redone beside; a finished cell is skipped whatever the layout."""
+    d = os.path.join(out, "cells", cell.name)
+    if load_summary(d, warn=False) is not None:
+        return
+    layout = _shard_names(cell_seeds, shard_seeds)
+    if layout and os.path.exists(os.path.join(d, "checkpoint.pt")):
+        raise ValueError(
+            f"shard_seeds: cell {cell.name!r} has an unsharded run in progress in {d!r}, which "
+            f"shards of {shard_seeds} would not resume; rerun without shard_seeds "
+            "(--shard-seeds)"
+        )
+    root = os.path.join(d, "shards")
+    if not os.path.isdir(root):
+        return
+    started = {n for n in os.listdir(root) if os.path.exists(os.path.join(root, n, "config.json"))}
+    stray = sorted(started - layout)
+    if stray:
+        size = max(int(n.split("-")[1]) - int(n[len("seeds_") :].split("-")[0]) + 1 for n in stray)
+        raise ValueError(
+            f"shard_seeds: cell {cell.name!r} has shards started under {root!r} "
+            f"({', '.join(stray)}) that "
+            + ("an unsharded run" if shard_seeds is None else f"shards of {shard_seeds}")
+            + f" would not resume; rerun with shard_seeds (--shard-seeds) {size}, as they "
+            "were started"
+        )
+
+
 def run_sweep(
     figure: str,
     out: str,
@@ -210,6 +251,8 @@ def run_sweep(
                 f"shard_index must be in [0, {n_shards - 1}]: the selected cells have at most "
                 f"{n_shards} shards of {shard_seeds} learners, got {max(shard_index)}"
             )
+    for cell in selected:
+        _check_shard_layout(out, cell, cell.seeds(seed_list), shard_seeds)
     os.makedirs(os.path.join(out, "cells"), exist_ok=True)
     _check_sweep(
         out,
