@@ -123,13 +123,13 @@ def _check_sweep(out: str, meta: dict) -> None:
     atomic_write_text(path, json.dumps(meta, indent=2) + "\n")
 
 
-def _shard_names(cell_seeds: list[int], shard_seeds: int | None) -> set[str]:
-    """The shard directory names of a cell split into shards of ``shard_seeds`` learners
-    (none when it runs unsharded)."""
+def _shards(cell_seeds: list[int], shard_seeds: int | None) -> list[tuple[str, list[int]]]:
+    """(directory name, seeds) of each shard of a cell split into shards of ``shard_seeds``
+    learners, in seed order (none when it runs unsharded)."""
     if shard_seeds is None or shard_seeds >= len(cell_seeds):
-        return set()
+        return []
     chunks = [cell_seeds[k : k + shard_seeds] for k in range(0, len(cell_seeds), shard_seeds)]
-    return {f"seeds_{c[0]}-{c[-1]}" for c in chunks}
+    return [(f"seeds_{c[0]}-{c[-1]}", c) for c in chunks]
 
 
 def _check_shard_layout(
@@ -141,7 +141,7 @@ def _check_shard_layout(
     d = os.path.join(out, "cells", cell.name)
     if load_summary(d, warn=False) is not None:
         return
-    layout = _shard_names(cell_seeds, shard_seeds)
+    layout = {name for name, _ in _shards(cell_seeds, shard_seeds)}
     if layout and os.path.exists(os.path.join(d, "checkpoint.pt")):
         raise ValueError(
             f"shard_seeds: cell {cell.name!r} has an unsharded run in progress in {d!r}, which "
@@ -270,14 +270,14 @@ def run_sweep(
         if load_summary(d) is not None:
             continue
         cell_seeds = cell.seeds(seed_list)
-        if shard_seeds is None or shard_seeds >= len(cell_seeds):
+        shards = _shards(cell_seeds, shard_seeds)
+        if not shards:
             if shard_index is None or 0 in shard_index:
                 tasks.append(Task(cell.name, cell_config(cell, cell_seeds).to_dict(), d))
             continue
         shard_dirs = []
-        for j, k in enumerate(range(0, len(cell_seeds), shard_seeds)):
-            chunk = cell_seeds[k : k + shard_seeds]
-            sd = os.path.join(d, "shards", f"seeds_{chunk[0]}-{chunk[-1]}")
+        for j, (shard_name, chunk) in enumerate(shards):
+            sd = os.path.join(d, "shards", shard_name)
             shard_dirs.append(sd)
             if load_summary(sd) is None and (shard_index is None or j in shard_index):
                 name = f"{cell.name} seeds {chunk[0]}-{chunk[-1]}"
