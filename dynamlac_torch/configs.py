@@ -162,6 +162,13 @@ class LLRActorCriticTrainerConfig(TrainerConfig):
     logger: Any = None
     progress_bar: bool = False
     log_interval: int = 100
+    # torchrl's checkpointing, as in its own trainer nodes (``checkpoint@trainer.checkpoint=
+    # checkpoint``; ``resume=PATH`` with torchrl's ``instantiate_trainer``).
+    save_trainer_file: Any = None
+    save_trainer_interval: int = 10000
+    checkpoint: Any = None
+    checkpoint_rotation: Any = None
+    checkpoint_metadata: Any = None
     _target_: str = "dynamlac_torch.configs.make_llr_trainer"
 
     def __post_init__(self) -> None:
@@ -192,11 +199,17 @@ def make_llr_trainer(
     logger=None,
     progress_bar: bool = False,
     log_interval: int = 100,
+    save_trainer_file=None,
+    save_trainer_interval: int = 10000,
+    checkpoint=None,
+    checkpoint_rotation=None,
+    checkpoint_metadata=None,
 ) -> LLRActorCriticTrainer:
     """Factory behind the trainer nodes: B = ``env.batch_size[0]`` learners with seeds
     ``seed0 .. seed0 + B − 1`` and ``learner`` parameters (default: Table I for ``rule``), and
     a planner when ``dyna`` is given. The learners' memories take the env's dtype
-    (``env.dtype=float32``); ``dtype``, when given, must name the same one."""
+    (``env.dtype=float32``); ``dtype``, when given, must name the same one. The checkpoint
+    arguments are torchrl's (:class:`~dynamlac_torch.trainers.LLRActorCriticTrainer`)."""
     if not isinstance(env, PendulumSwingUpEnv):
         raise TypeError(f"env must be a PendulumSwingUpEnv, got {type(env).__name__}")
     if dtype is not None and getattr(torch, str(dtype), None) != env.dtype:
@@ -216,6 +229,11 @@ def make_llr_trainer(
         logger=logger,
         progress_bar=progress_bar,
         log_interval=log_interval,
+        save_trainer_file=save_trainer_file,
+        save_trainer_interval=save_trainer_interval,
+        checkpoint=checkpoint,
+        checkpoint_rotation=checkpoint_rotation,
+        checkpoint_metadata=checkpoint_metadata,
     )
 
 

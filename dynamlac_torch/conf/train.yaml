@@ -5,6 +5,8 @@ defaults:
   - envs: pendulum_hard
   - _self_
 
+resume: null           # a torchrl checkpoint (trainer.save_trainer_file) to continue from
+
 trainer:
   episodes: 20
   env:

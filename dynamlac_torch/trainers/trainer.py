@@ -104,9 +104,13 @@ class LLRActorCriticTrainer(Trainer):
         logger: a torchrl logger (e.g. ``CSVLogger``) or None.
         progress_bar: tqdm progress over frames.
         log_interval: frames between logged values.
-        **trainer_kwargs: passed on to :class:`torchrl.trainers.Trainer` (e.g. checkpointing).
-            Unless ``auto_log_optim_steps`` is given, torchrl's own loss logging is replaced by
-            a ``post_optim_complete_log`` op that logs the same keys as Python floats.
+        **trainer_kwargs: passed on to :class:`torchrl.trainers.Trainer`, e.g. torchrl's
+            checkpointing (``checkpoint=torchrl.checkpoint.Checkpoint()``,
+            ``save_trainer_file``, ``save_trainer_interval`` in frames, ``checkpoint_rotation``):
+            checkpoints are written at episode ends only, and ``load_from_file`` on a trainer
+            built with the same configuration resumes the run bit for bit. Unless
+            ``auto_log_optim_steps`` is given, torchrl's own loss logging is replaced by a
+            ``post_optim_complete_log`` op that logs the same keys as Python floats.
     """
 
     def __init__(
@@ -180,6 +184,51 @@ class LLRActorCriticTrainer(Trainer):
             planner_hook.register(self)
         self.evaluator = GreedyEvaluationHook(learner, eval_env, max_steps, stop_rule, evaluate)
         self.evaluator.register(self)
+        # After the evaluation: a stop requested during an episode takes effect at its end.
+        self._pending_stop: str | None = None
+        self.register_op("post_steps_log", self._stop_at_episode_end)
+
+    # A torchrl checkpoint (``checkpoint=Checkpoint()``, ``save_trainer_file``) holds the
+    # learners, the planner's state and the curves, but not an episode in flight (the plant's
+    # state and the collector's carried step live in the env, which a resumed trainer rebuilds).
+    # So saves and stops happen only where every learner's episode has ended: there a resumed
+    # trainer continues the run bit for bit.
+
+    @property
+    def at_episode_end(self) -> bool:
+        """Whether the frames collected so far close every learner's episode (the B learners
+        step in lockstep, ``max_steps`` control steps an episode)."""
+        return self.collected_frames % (self.learner.num_learners * self.max_steps) == 0
+
+    def request_stop(self, reason: str | None = None) -> None:
+        """Stop training at the end of the current episode (at once between episodes), then
+        write the final checkpoint if one is configured. Used by stop rules, torchrl's
+        ``EarlyStopping`` and :meth:`~torchrl.trainers.Trainer.stop_on_signal` (SIGINT/SIGTERM:
+        the episode, at most ``max_steps`` steps, is finished first; a second signal interrupts).
+        Before any frame, torchrl would still collect one step: the first episode is run."""
+        self._pending_stop = reason or "stop requested"
+        if self.at_episode_end and self.collected_frames > 0:
+            super().request_stop(self._pending_stop)
+
+    def _stop_at_episode_end(self, batch=None) -> None:
+        if self._pending_stop is not None and self.at_episode_end:
+            super().request_stop(self._pending_stop)
+
+    def _save_due(self, force_save: bool = False) -> bool:
+        # torchrl's periodic and final saves: only at an episode end (an interval that elapses
+        # inside an episode is saved when it ends).
+        return self.at_episode_end and super()._save_due(force_save)
+
+    def save_trainer(self, force_save: bool = False) -> None:
+        """torchrl's save (see :class:`~torchrl.trainers.Trainer`), refused inside an episode."""
+        if not self.at_episode_end:
+            raise RuntimeError(
+                f"save_trainer: a checkpoint can be written only at an episode end "
+                f"(collected_frames a multiple of num_learners × max_steps = "
+                f"{self.learner.num_learners * self.max_steps}), got collected_frames="
+                f"{self.collected_frames}"
+            )
+        super().save_trainer(force_save)
 
     @property
     def learning_curves(self) -> torch.Tensor:
