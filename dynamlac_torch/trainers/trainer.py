@@ -207,8 +207,8 @@ class LLRActorCriticTrainer(Trainer):
         the episode, at most ``max_steps`` steps, is finished first; a second signal interrupts).
         Before any frame, torchrl would still collect one step: the first episode is run."""
         self._pending_stop = reason or "stop requested"
-        if self.at_episode_end and self.collected_frames > 0:
-            super().request_stop(self._pending_stop)
+        if self.collected_frames > 0:
+            self._stop_at_episode_end()
 
     def _stop_at_episode_end(self, batch=None) -> None:
         if self._pending_stop is not None and self.at_episode_end:
