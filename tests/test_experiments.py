@@ -342,6 +342,104 @@ def test_fig2_consistency_checks_cells_pooled_counts_and_cis():
     assert fig2_consistency([]) == []
 
 
+def _fig2b_done(changes=None, drop=()) -> list:
+    """Fake finished Fig. 2b cells with the paper's normal-setting numbers (spec §14.2): SAC
+    and MLAC (their own rates and a Table I pair beside them) and both Dyna algorithms at
+    P = 2…512, ``changes`` {(algorithm, P): (mean, low, high)} moving some, cells in ``drop``
+    left out."""
+    from dynamlac_torch.experiments.grids import P_GRID, Cell
+    from dynamlac_torch.experiments.report import paper_fig2
+
+    changes = changes or {}
+    keys = [("sac", None), ("mlac", None)]
+    keys += [(a, P) for a in ("dyna_sac", "dyna_mlac") for P in P_GRID if P >= 2]
+    done = []
+    for algo, P in keys:
+        if (algo, P) in drop:
+            continue
+        conv, runs, mean, lo, hi = paper_fig2("normal", algo, P)
+        mean, lo, hi = changes.get((algo, P), (mean, lo, hi))
+        st = dict(
+            n_runs=runs,
+            n_converged=conv,
+            n_never=runs - conv,
+            converged_fraction=conv / runs,
+            mean=mean,
+            sd=1.0,
+            ci_low=lo,
+            ci_high=hi,
+            median=mean,
+        )
+        for tag in (None, "table1") if P is None else (None,):
+            cell = Cell("fig2b", algo, "normal", 50, planning_steps=P, tag=tag)
+            done.append((cell, {"stats": {"first_above": dict(st)}, "config": {}}))
+    return done
+
+
+def test_fig2b_claims_hold_on_the_papers_numbers_and_fail_when_broken():
+    from scipy.stats import fisher_exact
+
+    from dynamlac_torch.experiments.report import fig2b_claims
+
+    claims = fig2b_claims(_fig2b_done())
+    assert [(c, holds) for c, holds, _ in claims] == [
+        ("SAC ≈ MLAC", True),
+        ("Dyna-SAC ≈ Dyna-MLAC", True),
+    ]
+    # The counts' test is reported beside the rule: the paper's P = 2 counts (40/40 against
+    # 31/40) differ at p = 0.0024, and the claim still holds on its CIs.
+    p2 = fisher_exact([[40, 0], [31, 9]]).pvalue
+    assert "P = 2: Dyna-SAC 82.5 [64.6, 100.5] (40/40) vs Dyna-MLAC" in claims[1][2]
+    assert f"(overlap; counts p = {p2:.2g})" in claims[1][2]
+    # SAC's CI moved above MLAC's: the first claim fails, naming the slower one.
+    claims = fig2b_claims(_fig2b_done({("sac", None): (250.0, 200.0, 300.0)}))
+    assert claims[0][1] is False and "apart: SAC slower" in claims[0][2]
+    assert claims[1][1] is True
+    # Only the figure's own rates count: a Table I SAC far off changes nothing.
+    done = _fig2b_done()
+    done[1][1]["stats"]["first_above"].update(mean=400.0, ci_low=390.0, ci_high=410.0)
+    assert done[1][0].tag == "table1"
+    assert [h for _, h, _ in fig2b_claims(done)] == [True, True]
+    # One P apart fails the Dyna claim, even with other P's still missing.
+    moved = {("dyna_mlac", 16): (80.0, 70.0, 90.0)}
+    claims = fig2b_claims(_fig2b_done(moved, drop={("dyna_sac", 512)}))
+    assert claims[1][1] is False
+    assert claims[1][2].startswith("apart at P = 16 — ")
+    assert "apart: Dyna-MLAC slower" in claims[1][2]
+    # A Dyna-MLAC cell that never converged cannot be "≈".
+    never = _fig2b_done()
+    st = next(s for c, s in never if (c.algorithm, c.planning_steps) == ("dyna_mlac", 512))
+    st["stats"]["first_above"].update(
+        n_converged=0, n_never=40, mean=None, ci_low=None, ci_high=None, median=None
+    )
+    claims = fig2b_claims(never)
+    assert claims[1][1] is False and "one never converged" in claims[1][2]
+    # Missing cells leave the claims undecided, not failed.
+    claims = fig2b_claims(_fig2b_done(drop={("mlac", None), ("dyna_mlac", 512)}))
+    assert [h for _, h, _ in claims] == [None, None]
+    assert claims[1][2].startswith("P = 512 not both run yet")
+
+
+def test_fig2b_report_states_the_claims(tmp_path):
+    import json
+
+    from dynamlac_torch.experiments.report import write_report
+
+    done = _fig2b_done({("sac", None): (250.0, 200.0, 300.0)})
+    for _, s in done:
+        s.update(threshold=-1000.0, wall_time_s=1.0)
+        s["stats"]["k_in_a_row"] = s["stats"]["first_above_relaxed"] = s["stats"]["first_above"]
+    meta = {"figure": "fig2b", "preset": "full", "seeds": list(range(40)), "cells": []}
+    (tmp_path / "sweep.json").write_text(json.dumps(meta))
+    text = write_report(str(tmp_path), meta, done, [])
+    assert "The paper's claims (docs/results/fig2b/PLAN.md, fixed before running):" in text
+    assert "* SAC ≈ MLAC: **fails** — SAC 250.0 [200.0, 300.0] (24/40)" in text
+    assert "* Dyna-SAC ≈ Dyna-MLAC: holds — P = 2: " in text
+    # Fig. 2a's report has no such section.
+    meta["figure"] = "fig2a"
+    assert "claims" not in write_report(str(tmp_path), meta, done, [])
+
+
 def test_figure_legend_names_the_cells_mode():
     from dynamlac_torch.experiments.plots import ours_label
 

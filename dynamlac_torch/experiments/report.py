@@ -15,6 +15,7 @@ __all__ = [
     "cell_mode",
     "end_performance",
     "fig2_consistency",
+    "fig2b_claims",
     "fig3_claims",
     "fig3_points",
     "paper_fig2",
@@ -261,6 +262,79 @@ def fig2_consistency(done: list) -> list[str]:
     return lines
 
 
+def _rise_interval(st: CellStats) -> tuple[float, float] | None:
+    """A cell's first_above CI, a single converged run's rise time as a point, None if no run
+    converged."""
+    if st.mean is None:
+        return None
+    return (st.mean, st.mean) if st.ci_low is None else (st.ci_low, st.ci_high)
+
+
+def _pair(a: tuple[str, CellStats], b: tuple[str, CellStats]) -> tuple[bool, str]:
+    """Whether two cells' rise-time CIs overlap (False when either never converged), and the
+    numbers: both cells and the Fisher p of their converged counts."""
+    (na, sa), (nb, sb) = a, b
+    ia, ib = _rise_interval(sa), _rise_interval(sb)
+    ok = ia is not None and ib is not None and ia[0] <= ib[1] and ib[0] <= ia[1]
+    if ok:
+        word = "overlap"
+    elif ia is None or ib is None:
+        word = "apart: one never converged"
+    else:
+        word = f"apart: {na if sa.mean > sb.mean else nb} slower"
+    p = fisher_exact_p(sa.n_converged, sa.n_runs, sb.n_converged, sb.n_runs)
+    return ok, f"{na} {sa.format()} vs {nb} {sb.format()} ({word}; counts p = {p:.2g})"
+
+
+def fig2b_claims(done: list) -> list[tuple[str, bool | None, str]]:
+    """The paper's two Fig. 2b claims (spec §14.4) checked on the finished cells ``done``
+    [(Cell, summary)] by the rules of docs/results/fig2b/PLAN.md — SAC ≈ MLAC: their
+    first_above CIs overlap; Dyna-SAC ≈ Dyna-MLAC: their CIs overlap at every P ≥ 2. The
+    converged counts' Fisher p is given beside, not part of the rule. Only the cells with the
+    figure's own rates (untagged) count. Returns (claim, holds — None while a cell it needs is
+    missing —, the numbers it rests on)."""
+    stats = {
+        (cell.algorithm, cell.planning_steps): CellStats(**s["stats"]["first_above"])
+        for cell, s in done
+        if cell.tag is None
+    }
+    claims = []
+    if ("sac", None) in stats and ("mlac", None) in stats:
+        ok, detail = _pair(("SAC", stats["sac", None]), ("MLAC", stats["mlac", None]))
+        claims.append(("SAC ≈ MLAC", ok, detail))
+    else:
+        claims.append(("SAC ≈ MLAC", None, "SAC and MLAC not both run"))
+    from .grids import P_GRID
+
+    grid = [P for P in P_GRID if P >= 2]
+    have = [P for P in grid if ("dyna_sac", P) in stats and ("dyna_mlac", P) in stats]
+    pairs = {
+        P: _pair(("Dyna-SAC", stats["dyna_sac", P]), ("Dyna-MLAC", stats["dyna_mlac", P]))
+        for P in have
+    }
+    failing = [P for P in have if not pairs[P][0]]
+    detail = "; ".join(f"P = {P}: {pairs[P][1]}" for P in have) or "no P with both cells run"
+    if failing:
+        holds = False  # one P apart already fails the claim, whatever the missing ones show
+        detail = f"apart at P = {', '.join(map(str, failing))} — {detail}"
+    elif len(have) < len(grid):
+        holds = None
+        missing = [P for P in grid if P not in have]
+        detail = f"P = {', '.join(map(str, missing))} not both run yet — {detail}"
+    else:
+        holds = True
+    claims.append(("Dyna-SAC ≈ Dyna-MLAC", holds, detail))
+    return claims
+
+
+def _claim_lines(plan: str, claims: list[tuple[str, bool | None, str]]) -> list[str]:
+    lines = ["", f"The paper's claims ({plan}, fixed before running):", ""]
+    for claim, holds, detail in claims:
+        verdict = "not checkable yet" if holds is None else ("holds" if holds else "**fails**")
+        lines.append(f"* {claim}: {verdict} — {detail}")
+    return lines
+
+
 def write_report(out: str, meta: dict, done: list, figures: list[str]) -> str:
     fig, preset, seeds = meta["figure"], meta["preset"], meta["seeds"]
     lines = [f"# {fig} — {preset} preset, {len(seeds)} seeds ({seeds[0]}…{seeds[-1]})", ""]
@@ -312,10 +386,7 @@ def write_report(out: str, meta: dict, done: list, figures: list[str]) -> str:
                 f"{pt['paper_mean']} ± {pt['paper_half_width']} | "
                 f"{'yes' if pt['overlap'] else '**no**'} |"
             )
-        lines += ["", "The paper's claims (docs/results/fig3/PLAN.md, fixed before running):", ""]
-        for claim, holds, detail in fig3_claims(points):
-            verdict = "not checkable yet" if holds is None else ("holds" if holds else "**fails**")
-            lines.append(f"* {claim}: {verdict} — {detail}")
+        lines += _claim_lines("docs/results/fig3/PLAN.md", fig3_claims(points))
     else:
         thr = done[0][1]["threshold"] if done else None
         lines += [
@@ -357,6 +428,8 @@ def write_report(out: str, meta: dict, done: list, figures: list[str]) -> str:
                 "cannot match them:"
             )
         lines += ["", *check]
+        if fig == "fig2b" and done:
+            lines += _claim_lines("docs/results/fig2b/PLAN.md", fig2b_claims(done))
     from .status import status_table, sweep_status
 
     lines += [
