@@ -450,7 +450,8 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_ = sub.add_parser(
         "compare",
         help="head-to-head table and figure of finished runs (docs/comparison.rst)",
-        description="Write OUT/comparison.md and OUT/comparison.png for finished run "
+        description="Write OUT/comparison.md, OUT/comparison.rst (the same table for Sphinx) "
+        "and OUT/comparison.png for finished run "
         "directories (sweep cells or train outputs) of one setting: rise times under both "
         "rules, env steps to the threshold, last-10 greedy return, wall time per "
         "learner-episode and per learner to the threshold.",
