@@ -203,28 +203,30 @@ def test_learned_model_env_specs_and_rollout():
 
 @pytest.mark.slow
 def test_dyna_mlac_learns_hard_setting():
-    """Dyna-MLAC, P = 16, ±1.5 V, 8 learners, ≤ 60 episodes: most learners reach −1700.
+    """Dyna-MLAC, P = 16, ±1.5 V, 8 learners, ≤ 25 episodes: planning makes the hard setting quick.
 
-    The paper: 31/32 within 150 episodes, mean rise time 30.5. Bound set from our measurement
-    (seeds 0–7: 7 of 8 within 60 episodes, mean rise time 20, median 21): at least 5 of 8
-    reach −1700 within 60 episodes. Training stops as soon as 5 have (same rise times).
+    The paper: 31/32 within 150 episodes, mean rise time 30.5. Our 32-seed Fig. 2a cells
+    (docs/results/fig2a): Dyna-MLAC's seeds 0–7 reach −1700 after 8, 12, 15, 21, 26, 26 and 32
+    episodes (one never); no seed of MLAC without planning reaches it in fewer than 27. So at
+    least 3 of 8 within 25 episodes is what planning buys. Training stops as soon as 3 have
+    (measured here: 3 after 14 episodes, about 150 s on one core; 5 after 23).
     """
 
-    def five_reached(curves):
-        return int((curves >= -1700).any(dim=1).sum()) >= 5
+    def three_reached(curves):
+        return int((curves >= -1700).any(dim=1).sum()) >= 3
 
     trainer = make_trainer(
         "dyna_mlac",
         8,
         list(range(8)),
         setting="hard",
-        episodes=60,
+        episodes=25,
         planning_steps=16,
-        stop_rule=five_reached,
+        stop_rule=three_reached,
     )
     trainer.train()
     reached = (trainer.learning_curves >= -1700).any(dim=1)
-    assert int(reached.sum()) >= 5, trainer.learning_curves.max(dim=1).values
+    assert int(reached.sum()) >= 3, trainer.learning_curves.max(dim=1).values
 
 
 def test_checkpoints_of_0_1_still_load():
