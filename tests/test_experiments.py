@@ -420,6 +420,39 @@ def test_fig2b_claims_hold_on_the_papers_numbers_and_fail_when_broken():
     assert claims[1][2].startswith("P = 512 not both run yet")
 
 
+def test_fig2b_figure_plots_the_figures_own_sac_and_mlac(monkeypatch, tmp_path):
+    """The 2^0 point of each Dyna curve is SAC's or MLAC's cell with the figure's rates, not the
+    Table I arm beside it (same algorithm and P, tag ``table1``), whichever comes last."""
+    import copy
+
+    from dynamlac_torch.experiments import plots
+    from dynamlac_torch.experiments.grids import Cell
+
+    done = _fig2b_done()
+    table1 = [s for c, s in done if c.tag == "table1"]
+    for s in table1:
+        s["stats"]["first_above"].update(mean=400.0, ci_low=390.0, ci_high=410.0, n_converged=2)
+    assert [c.tag for c, _ in done[:4]] == [None, "table1", None, "table1"]
+    # Dyna-SAC at P = 1 (no published counterpart): a marker at 2^0, not a point of the line.
+    one = (Cell("fig2b", "dyna_sac", "normal", 50, planning_steps=1), copy.deepcopy(done[0][1]))
+    one[1]["stats"]["first_above"].update(n_converged=40, mean=85.0, ci_low=80.0, ci_high=90.0)
+    done.append(one)
+    figures = []
+    monkeypatch.setattr(plots, "save_figure", lambda fig, path: figures.append(fig) or path)
+    meta = {"figure": "fig2b", "seeds": list(range(40)), "preset": "full"}
+    plots.plot_fig2(str(tmp_path), meta, done)
+    rise, fraction = figures[0].axes
+    for ax, algo, want in ((rise, "sac", 142.9), (rise, "mlac", 137.5)):
+        (line,) = [ln for ln in ax.lines if ln.get_label() == f"dyna_{algo} (ours)"]
+        assert line.get_xdata()[0] == 0 and line.get_ydata()[0] == pytest.approx(want)
+    (line,) = [ln for ln in fraction.lines if ln.get_label() == "dyna_sac (ours)"]
+    assert list(line.get_xdata()).count(0) == 1 and line.get_ydata()[0] == pytest.approx(24 / 40)
+    markers = [
+        (ln.get_xdata()[0], ln.get_ydata()[0]) for ln in fraction.lines if ln.get_marker() == "s"
+    ]
+    assert markers == [(0, 1.0)]
+
+
 def test_fig2b_report_states_the_claims(tmp_path):
     import json
 

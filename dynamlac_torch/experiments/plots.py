@@ -13,9 +13,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from .files import atomic_path  # noqa: E402
 from .grids import PAPER_FIG2, PAPER_FIG3, PAPER_NON_DYNA  # noqa: E402
-from .report import cell_mode, end_performance  # noqa: E402
+from .report import cell_mode, end_performance, figure_stats  # noqa: E402
 from .runner import read_curves  # noqa: E402
-from .stats import CellStats  # noqa: E402
 
 __all__ = ["ours_label", "plot_sweep", "save_figure"]
 
@@ -37,7 +36,7 @@ def ours_label(algo: str, done: list) -> str:
 
 
 def plot_fig2(out: str, meta: dict, done: list) -> str:
-    by = {(c.algorithm, c.planning_steps): CellStats(**s["stats"]["first_above"]) for c, s in done}
+    by = figure_stats(done)  # without the arms beside the grid (Fig. 2b's Table I SAC, MLAC)
     setting = done[0][0].setting
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11.5, 4.2))
     for algo in ("dyna_sac", "dyna_mlac"):
@@ -46,10 +45,13 @@ def plot_fig2(out: str, meta: dict, done: list) -> str:
         ours = [
             (0 if P is None else math.log2(P), st.n_converged / st.n_runs)
             for (a, P), st in sorted(by.items(), key=lambda kv: kv[0][1] or 0)
-            if a == algo or (P is None and a == PAPER_NON_DYNA[algo])
+            if (a == algo and P != 1) or (P is None and a == PAPER_NON_DYNA[algo])
         ]
         if ours:
             ax2.plot(*zip(*ours, strict=True), "-o", color=COLORS[algo], label=mine)
+        one = by.get((algo, 1))  # P = 1 beside the paper's 2^0 point (SAC or MLAC), as on the left
+        if one is not None:
+            ax2.plot([0], [one.n_converged / one.n_runs], "s", mfc="none", color=COLORS[algo])
         paper2 = PAPER_FIG2[setting][algo]
         ax2.plot(
             [math.log2(q) for q in sorted(paper2)],
@@ -72,7 +74,6 @@ def plot_fig2(out: str, meta: dict, done: list) -> str:
             lo = [p[1].ci_low if p[1].ci_low is not None else p[1].mean for p in pts]
             hi = [p[1].ci_high if p[1].ci_high is not None else p[1].mean for p in pts]
             ax.fill_between(x, lo, hi, color=COLORS[algo], alpha=0.2)
-        one = by.get((algo, 1))
         if one is not None and one.mean is not None:
             ax.plot(
                 [0], [one.mean], "s", mfc="none", color=COLORS[algo], label=f"{algo} P=1 (ours)"

@@ -18,6 +18,7 @@ __all__ = [
     "fig2b_claims",
     "fig3_claims",
     "fig3_points",
+    "figure_stats",
     "paper_fig2",
     "pool_counts",
     "rst_table",
@@ -286,6 +287,18 @@ def _pair(a: tuple[str, CellStats], b: tuple[str, CellStats]) -> tuple[bool, str
     return ok, f"{na} {sa.format()} vs {nb} {sb.format()} ({word}; counts p = {p:.2g})"
 
 
+def figure_stats(done: list) -> dict[tuple[str, int | None], CellStats]:
+    """first_above statistics of the figure's own cells among ``done`` [(Cell, summary)], keyed
+    by (algorithm, P; None for SAC and MLAC). Tagged cells — arms run beside the grid, such as
+    Fig. 2b's SAC and MLAC with Table I's rates (tag ``table1``) — are left out: they share
+    their (algorithm, P) with a figure cell, and the figure compares like with like."""
+    return {
+        (cell.algorithm, cell.planning_steps): CellStats(**s["stats"]["first_above"])
+        for cell, s in done
+        if cell.tag is None
+    }
+
+
 def fig2b_claims(done: list) -> list[tuple[str, bool | None, str]]:
     """The paper's two Fig. 2b claims (spec §14.4) checked on the finished cells ``done``
     [(Cell, summary)] by the rules of docs/results/fig2b/PLAN.md — SAC ≈ MLAC: their
@@ -293,11 +306,7 @@ def fig2b_claims(done: list) -> list[tuple[str, bool | None, str]]:
     converged counts' Fisher p is given beside, not part of the rule. Only the cells with the
     figure's own rates (untagged) count. Returns (claim, holds — None while a cell it needs is
     missing —, the numbers it rests on)."""
-    stats = {
-        (cell.algorithm, cell.planning_steps): CellStats(**s["stats"]["first_above"])
-        for cell, s in done
-        if cell.tag is None
-    }
+    stats = figure_stats(done)
     claims = []
     if ("sac", None) in stats and ("mlac", None) in stats:
         ok, detail = _pair(("SAC", stats["sac", None]), ("MLAC", stats["mlac", None]))
