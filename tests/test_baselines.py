@@ -236,3 +236,33 @@ def test_sensitivity_check_script_runs_its_cells(tmp_path):
         config = json.load(f)
     assert config["seeds"] == [2000]
     assert config["overrides"] == {"gamma": 0.97, "updates_per_step": 4, "warmup_frames": 0}
+    pick = subprocess.run(
+        [sys.executable, script, "--pick", "--out", str(out)],
+        check=True,
+        cwd=root,
+        capture_output=True,
+        text=True,
+    ).stdout
+    assert "torchrl_td3: torchrl_td3_hard_g97_u4_w0 (provisional, 1/8" in pick
+    assert "('updates_per_step', 4)" in pick
+    assert "torchrl_soft_ac: no finished cell yet (0/8)" in pick
+
+
+def test_pick_setting_ranks_by_converged_then_rise_then_last10():
+    """The sensitivity check's rule: most converged, then lower mean rise time, then (nothing
+    converged, or still tied) the higher last-10 greedy return; the first of equals wins."""
+    from dynamlac_torch.experiments.comparison import ComparisonRow, pick_setting
+    from dynamlac_torch.experiments.stats import CellStats
+
+    def row(label, converged, mean, last10):
+        fa = CellStats(8, converged, 8 - converged, converged / 8, mean, None, None, None, mean)
+        return ComparisonRow(label, "hard", 100, fa, fa, last10, None, 1.0)
+
+    never = [row("a", 0, None, -3900.0), row("b", 0, None, -3800.0), row("c", 0, None, -3850.0)]
+    assert pick_setting(never).label == "b"
+    assert pick_setting(never + [row("d", 1, 90.0, -3990.0)]).label == "d"
+    fast = [row("e", 5, 40.0, -2000.0), row("f", 5, 30.0, -2500.0), row("g", 4, 10.0, -1500.0)]
+    assert pick_setting(fast).label == "f"
+    assert pick_setting([row("h", 0, None, -3800.0), row("i", 0, None, -3800.0)]).label == "h"
+    with pytest.raises(ValueError, match="rows"):
+        pick_setting([])

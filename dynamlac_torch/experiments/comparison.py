@@ -31,6 +31,7 @@ __all__ = [
     "comparison_row",
     "comparison_table",
     "load_row",
+    "pick_setting",
     "plot_comparison",
     "write_comparison",
 ]
@@ -138,6 +139,22 @@ def comparison_table(rows: list[ComparisonRow], fmt: str = "md") -> str:
     lines = ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
     lines += ["| " + " | ".join(r) + " |" for r in body]
     return "\n".join(lines) + "\n"
+
+
+def pick_setting(rows: list[ComparisonRow]) -> ComparisonRow:
+    """The sensitivity check's winner (docs/comparison.rst, rule fixed before its cells ran):
+    the most learners converged under ``first_above``; ties broken by the lower mean rise time;
+    ties left (every row 0 converged, say) broken by the higher mean last-10 greedy return.
+    Rows with equal keys keep their order (the first wins)."""
+    if not rows:
+        raise ValueError("rows: need at least one finished cell to pick from")
+
+    def key(r: ComparisonRow) -> tuple[int, float, float]:
+        fa = r.first_above
+        rise = math.inf if fa.mean is None else fa.mean
+        return (-fa.n_converged, rise, -r.last10_mean)
+
+    return min(rows, key=key)
 
 
 def plot_comparison(

@@ -2,11 +2,17 @@
 
     python docs/results/baselines_sensitivity/run.py [--episodes 100] [--seeds 8] [--jobs 2] \
         [--only PATTERN ...]
+    python docs/results/baselines_sensitivity/run.py --pick [--out DIR]
 
 Every combination of γ ∈ {0.97, 0.99}, updates per env step ∈ {1, 4} and random warm-up frames
 ∈ {0, 1000}, for both torchrl algorithms, hard setting, seeds 2000… (none of the cells' seeds),
 the rest at torchrl's published settings. Cells are named by their setting (``g97_u4_w1000``);
 the sweep's report.md holds one row per cell. Resumable like any sweep.
+
+``--pick`` runs nothing: it applies the check's rule
+(:func:`dynamlac_torch.experiments.comparison.pick_setting`) to each algorithm's finished cells
+and prints the winner and its ``BASELINE_OVERRIDES`` entry, marked provisional while cells of
+that algorithm are still unfinished.
 """
 
 import argparse
@@ -14,6 +20,7 @@ import itertools
 import os
 
 from dynamlac_torch.experiments import run_sweep
+from dynamlac_torch.experiments.comparison import load_row, pick_setting
 from dynamlac_torch.experiments.grids import BASELINE_ALGORITHMS, Cell
 
 GAMMAS = (0.97, 0.99)
@@ -31,6 +38,30 @@ def cells(episodes: int) -> list[Cell]:
     return out
 
 
+def pick(out: str, episodes: int) -> dict[str, str]:
+    """Per algorithm, a line naming the rule's winner among its finished cells in ``out``."""
+    lines = {}
+    for algo in BASELINE_ALGORITHMS:
+        mine = [c for c in cells(episodes) if c.algorithm == algo]
+        rows, cfg = [], {}
+        for c in mine:
+            d = os.path.join(out, "cells", c.name)
+            if os.path.exists(os.path.join(d, "summary.json")):
+                rows.append(load_row(d))
+                cfg[c.name] = c.overrides
+        if not rows:
+            lines[algo] = f"{algo}: no finished cell yet (0/{len(mine)})"
+            continue
+        best = pick_setting(rows)
+        state = "final" if len(rows) == len(mine) else f"provisional, {len(rows)}/{len(mine)}"
+        lines[algo] = (
+            f"{algo}: {best.label} ({state}; {best.first_above.n_converged}/"
+            f"{best.first_above.n_runs} converged, last-10 {best.last10_mean:.0f}) -> "
+            f"BASELINE_OVERRIDES[{algo!r}] = {cfg[best.label]!r}"
+        )
+    return lines
+
+
 if __name__ == "__main__":
     parser = argparse.ArgumentParser()
     parser.add_argument("--episodes", type=int, default=100)
@@ -38,7 +69,14 @@ if __name__ == "__main__":
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--out", default=os.path.dirname(os.path.abspath(__file__)))
     parser.add_argument("--only", nargs="+", default=None, help="cells to run (shell patterns)")
+    parser.add_argument(
+        "--pick", action="store_true", help="print each algorithm's winner; run nothing"
+    )
     args = parser.parse_args()
+    if args.pick:
+        for line in pick(args.out, args.episodes).values():
+            print(line)
+        raise SystemExit(0)
     run_sweep(
         "baselines",
         args.out,
