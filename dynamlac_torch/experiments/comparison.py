@@ -142,10 +142,11 @@ def comparison_table(rows: list[ComparisonRow], fmt: str = "md") -> str:
 
 
 def pick_setting(rows: list[ComparisonRow]) -> ComparisonRow:
-    """The sensitivity check's winner (docs/comparison.rst, rule fixed before its cells ran):
-    the most learners converged under ``first_above``; ties broken by the lower mean rise time;
-    ties left (every row 0 converged, say) broken by the higher mean last-10 greedy return.
-    Rows with equal keys keep their order (the first wins)."""
+    """The sensitivity check's winner (docs/comparison.rst): the most learners converged under
+    ``first_above``; ties broken by the lower mean rise time (both keys fixed before its cells
+    ran); ties left (every row 0 converged, say) broken by the higher mean last-10 greedy return
+    (added while only 0/8 cells had finished). Rows with equal keys keep their order (the first
+    wins)."""
     if not rows:
         raise ValueError("rows: need at least one finished cell to pick from")
 
