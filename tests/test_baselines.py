@@ -246,6 +246,13 @@ def test_sensitivity_check_script_runs_its_cells(tmp_path):
     assert "torchrl_td3: torchrl_td3_hard_g97_u4_w0 (provisional, 1/8" in pick
     assert "('updates_per_step', 4)" in pick
     assert "torchrl_soft_ac: no finished cell yet (0/8)" in pick
+    bad = subprocess.run(
+        [sys.executable, script, "--pick", "--out", str(tmp_path / "none")],
+        cwd=root,
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode != 0 and "--out" in bad.stderr and "sweep.json" in bad.stderr
 
 
 def test_pick_setting_ranks_by_converged_then_rise_then_last10():

@@ -40,15 +40,13 @@ def cells(episodes: int) -> list[Cell]:
 
 def pick(out: str, episodes: int) -> dict[str, str]:
     """Per algorithm, a line naming the rule's winner among its finished cells in ``out``."""
+    if not os.path.isfile(os.path.join(out, "sweep.json")):
+        raise SystemExit(f"--out: {out!r} holds no sensitivity sweep (no sweep.json)")
     lines = {}
     for algo in BASELINE_ALGORITHMS:
-        mine = [c for c in cells(episodes) if c.algorithm == algo]
-        rows, cfg = [], {}
-        for c in mine:
-            d = os.path.join(out, "cells", c.name)
-            if os.path.exists(os.path.join(d, "summary.json")):
-                rows.append(load_row(d))
-                cfg[c.name] = c.overrides
+        mine = {c.name: c for c in cells(episodes) if c.algorithm == algo}
+        done = [os.path.join(out, "cells", name) for name in mine]
+        rows = [load_row(d) for d in done if os.path.exists(os.path.join(d, "summary.json"))]
         if not rows:
             lines[algo] = f"{algo}: no finished cell yet (0/{len(mine)})"
             continue
@@ -57,7 +55,7 @@ def pick(out: str, episodes: int) -> dict[str, str]:
         lines[algo] = (
             f"{algo}: {best.label} ({state}; {best.first_above.n_converged}/"
             f"{best.first_above.n_runs} converged, last-10 {best.last10_mean:.0f}) -> "
-            f"BASELINE_OVERRIDES[{algo!r}] = {cfg[best.label]!r}"
+            f"BASELINE_OVERRIDES[{algo!r}] = {mine[best.label].overrides!r}"
         )
     return lines
 
