@@ -193,6 +193,28 @@ def test_sweep_only_some_cells_shares_one_directory(tmp_path):
         run_sweep("fig2a", out, seeds=1, jobs=1, progress=False, cells=TINY, only=["mlac_*"])
 
 
+def test_sweep_grid_may_change_only_in_cells_without_work(tmp_path):
+    """A cell that has not started may change between runs into one directory (sweep.json
+    then records the new grid); a started cell that changes, or other seeds, are refused."""
+    out = str(tmp_path / "sw")
+    run_sweep("fig2a", out, seeds=1, jobs=1, progress=False, cells=TINY, only=["sac_*"])
+    regridded = [TINY[0], replace(TINY[1], overrides=(("actor_lr", 0.01),))]
+    res = run_sweep("fig2a", out, seeds=1, jobs=1, progress=False, cells=regridded, only=["dyna_*"])
+    assert (res["cells"], res["expected"]) == (2, 2)
+    with open(os.path.join(out, "sweep.json")) as f:
+        assert json.load(f)["cells"] == [c.to_dict() for c in regridded]
+    with open(os.path.join(out, "cells", "dyna_mlac_hard_P2", "config.json")) as f:
+        assert json.load(f)["overrides"] == {"actor_lr": 0.01}
+    # Now both cells hold work: changing either, or dropping one, is refused by name.
+    for cells in ([replace(TINY[0], episodes=2), regridded[1]], [TINY[0]]):
+        with pytest.raises(ValueError, match=r"different configuration \(started cells \["):
+            run_sweep("fig2a", out, seeds=1, jobs=1, progress=False, cells=cells)
+    with pytest.raises(ValueError, match=r"different configuration \(its seeds differ"):
+        run_sweep("fig2a", out, seeds=2, jobs=1, progress=False, cells=regridded)
+    with open(os.path.join(out, "sweep.json")) as f:  # the refusals wrote nothing
+        assert json.load(f)["cells"] == [c.to_dict() for c in regridded]
+
+
 def test_sweep_in_reference_mode_with_overrides(tmp_path):
     """``reference_mode`` and ``overrides`` reach every cell: each cell equals the run of its
     config by hand, and the report's mode column says ``reference``."""

@@ -2,7 +2,8 @@
 
 Layout of a sweep directory::
 
-    DIR/sweep.json            figure, preset, seeds (a rerun with others is refused)
+    DIR/sweep.json            figure, preset, seeds, cells (a rerun with other figure, preset
+                              or seeds, or that changes a started cell, is refused)
     DIR/cells/<cell>/...      one run directory per cell (see runner.run)
     DIR/cells/<cell>/shards/  with shard_seeds: one run directory per shard of the seeds
     DIR/rise_times.csv        one row per cell and learner: rise times under every rule
@@ -110,15 +111,41 @@ def _selected(cells: list[Cell], only: Sequence[str] | None) -> list[Cell]:
     return [c for c in cells if any(fnmatch.fnmatchcase(c.name, p) for p in only)]
 
 
+def _cell_started(out: str, name: str) -> bool:
+    """Whether cell ``name`` of the sweep in ``out`` holds any work: its run's or a shard's
+    ``config.json``."""
+    d = os.path.join(out, "cells", name)
+    if os.path.exists(os.path.join(d, "config.json")):
+        return True
+    root = os.path.join(d, "shards")
+    return os.path.isdir(root) and any(
+        os.path.exists(os.path.join(root, n, "config.json")) for n in os.listdir(root)
+    )
+
+
 def _check_sweep(out: str, meta: dict) -> None:
+    """Write ``meta`` to ``out``/sweep.json, refusing a sweep that would mix with the one there:
+    another figure, preset or seeds, or a started cell that the new grid changes or drops.
+
+    Cells that hold no work may change (a grid whose cells get their settings one at a time,
+    such as the baselines after their sensitivity check): there is nothing of theirs to mix.
+    """
     path = os.path.join(out, "sweep.json")
     if os.path.exists(path):
         with open(path) as f:
             old = json.load(f)
-        if old != meta:
+        frame = [k for k in ("figure", "preset", "seeds") if old.get(k) != meta[k]]
+        new_cells = {Cell.from_dict(c).name: c for c in meta["cells"]}
+        changed = []
+        for c in old.get("cells", []):
+            name = Cell.from_dict(c).name
+            if new_cells.get(name) != c and _cell_started(out, name):
+                changed.append(name)
+        if frame or changed:
+            what = f"its {', '.join(frame)} differ" if frame else f"started cells {changed} differ"
             raise ValueError(
-                f"output directory {out!r} holds a sweep of a different configuration ({old}); "
-                "choose another --out"
+                f"output directory {out!r} holds a sweep of a different configuration ({what}; "
+                f"there: {old}); choose another --out"
             )
     atomic_write_text(path, json.dumps(meta, indent=2) + "\n")
 
