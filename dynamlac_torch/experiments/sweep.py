@@ -111,16 +111,19 @@ def _selected(cells: list[Cell], only: Sequence[str] | None) -> list[Cell]:
     return [c for c in cells if any(fnmatch.fnmatchcase(c.name, p) for p in only)]
 
 
+def _started_shards(d: str) -> set[str]:
+    """Names of the shards of the cell in ``d`` that hold work (a ``config.json``)."""
+    root = os.path.join(d, "shards")
+    if not os.path.isdir(root):
+        return set()
+    return {n for n in os.listdir(root) if os.path.exists(os.path.join(root, n, "config.json"))}
+
+
 def _cell_started(out: str, name: str) -> bool:
     """Whether cell ``name`` of the sweep in ``out`` holds any work: its run's or a shard's
     ``config.json``."""
     d = os.path.join(out, "cells", name)
-    if os.path.exists(os.path.join(d, "config.json")):
-        return True
-    root = os.path.join(d, "shards")
-    return os.path.isdir(root) and any(
-        os.path.exists(os.path.join(root, n, "config.json")) for n in os.listdir(root)
-    )
+    return os.path.exists(os.path.join(d, "config.json")) or bool(_started_shards(d))
 
 
 def _check_sweep(out: str, meta: dict) -> None:
@@ -176,10 +179,7 @@ def _check_shard_layout(
             "(--shard-seeds)"
         )
     root = os.path.join(d, "shards")
-    if not os.path.isdir(root):
-        return
-    started = {n for n in os.listdir(root) if os.path.exists(os.path.join(root, n, "config.json"))}
-    stray = sorted(started - layout)
+    stray = sorted(_started_shards(d) - layout)
     if stray:
         size = max(int(n.split("-")[1]) - int(n[len("seeds_") :].split("-")[0]) + 1 for n in stray)
         raise ValueError(
