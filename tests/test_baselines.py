@@ -1,6 +1,7 @@
 """torchrl's deep baselines (soft actor-critic, TD3) on the paper's plant: parameters, one agent's
 update, runs with result files, resume bit for bit, the CLI, the sweep and the comparison."""
 
+import dataclasses
 import json
 import math
 import os
@@ -246,6 +247,35 @@ def test_sensitivity_check_script_runs_its_cells(tmp_path):
     assert "torchrl_td3: torchrl_td3_hard_g97_u4_w0 (provisional, 1/8" in pick
     assert "('updates_per_step', 4)" in pick
     assert "torchrl_soft_ac: no finished cell yet (0/8)" in pick
+    # The other TD3 cells used up their one episode below the threshold: none can beat the
+    # winner's 0/1, but none is beaten either (a tie may still win on rise time).
+    import importlib.util
+
+    from dynamlac_torch.experiments.comparison import load_row
+
+    spec = importlib.util.spec_from_file_location("sensitivity_run", script)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    others = [c.name for c in mod.cells(1) if c.algorithm == "torchrl_td3" and c.name != done[0]]
+    assert len(others) == 7
+    for name in others:
+        (out / "cells" / name).mkdir()
+        (out / "cells" / name / "config.json").write_text(
+            (out / "cells" / done[0] / "config.json").read_text()
+        )
+        state = {"finished": [[-4046.0]], "current": None, "learner_wall_s": [1.0]}
+        torch.save(state, out / "cells" / name / "checkpoint.pt")
+    assert "(provisional, 1/8;" in mod.pick(str(out), 1)["torchrl_td3"]
+    # Had the finished cell converged its learner, nothing left could reach it.
+    won = load_row(str(out / "cells" / done[0]))
+    won = dataclasses.replace(
+        won, first_above=dataclasses.replace(won.first_above, n_converged=1, mean=1.0)
+    )
+    mod.pick_setting = lambda rows: won
+    assert (
+        "(decided at 1/8: the unfinished cells can reach at most 0/1 converged;"
+        in (mod.pick(str(out), 1)["torchrl_td3"])
+    )
     bad = subprocess.run(
         [sys.executable, script, "--pick", "--out", str(tmp_path / "none")],
         cwd=root,
@@ -253,6 +283,25 @@ def test_sensitivity_check_script_runs_its_cells(tmp_path):
         text=True,
     )
     assert bad.returncode != 0 and "--out" in bad.stderr and "sweep.json" in bad.stderr
+
+
+def test_baseline_overrides_follow_the_committed_check():
+    """An algorithm's full cells leave torchrl's published settings only for the sensitivity
+    check's settled winner: ``BASELINE_OVERRIDES`` equals what the committed ``pick.txt`` names
+    once its pick is final or decided, and stays empty while it is provisional."""
+    import ast
+
+    from dynamlac_torch.experiments.grids import BASELINE_ALGORITHMS, BASELINE_OVERRIDES
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    path = os.path.join(root, "docs", "results", "baselines_sensitivity", "pick.txt")
+    with open(path) as f:
+        lines = {line.split(":", 1)[0]: line for line in f.read().splitlines()}
+    assert sorted(lines) == sorted(BASELINE_ALGORITHMS)
+    for algo, line in lines.items():
+        picked = ast.literal_eval(line.rsplit(" = ", 1)[1])
+        settled = "(final;" in line or "(decided at " in line
+        assert BASELINE_OVERRIDES[algo] == (picked if settled else ()), line
 
 
 def test_pick_setting_ranks_by_converged_then_rise_then_last10():

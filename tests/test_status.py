@@ -12,6 +12,7 @@ from dynamlac_torch.cli import main
 from dynamlac_torch.experiments import Cell, RunConfig, aggregate, run, run_sweep
 from dynamlac_torch.experiments.runner import read_curves
 from dynamlac_torch.experiments.status import (
+    converged_at_most,
     curves_so_far,
     run_progress,
     status_table,
@@ -151,6 +152,32 @@ def test_reached_counts_learners_at_the_threshold_so_far(tmp_path):
     summary = run(RunConfig("dyna_mlac", "hard", 3, (0, 1), planning_steps=4), str(f))
     (row,) = sweep_status(str(f))
     assert row.reached == summary["stats"]["first_above"]["n_converged"]
+
+
+def test_converged_at_most_drops_learners_out_of_episodes_below_the_threshold(tmp_path):
+    """A torchrl baseline run of 3 learners × 3 episodes, interrupted in learner 1: learner 0
+    used its episodes without reaching −1700, so at most 2 can end converged; had it reached
+    the threshold once, all 3. A run not started gives its budget; a finished run its converged
+    count; an unreadable checkpoint its seeds (the run starts again)."""
+    b = tmp_path / "td3"
+    config = RunConfig(
+        "torchrl_td3", "hard", 3, (0, 1, 2), overrides={"hidden": [8], "batch_size": 8}
+    )
+    run_interrupted(config, b, after=4)
+    state = torch.load(b / "checkpoint.pt", weights_only=True)
+    state["finished"] = [[-4046.0, -1701.0, -3000.0]]
+    state["current"]["curve"] = [-4046.0]  # learner 1: one episode left, still open
+    torch.save(state, b / "checkpoint.pt")
+    assert converged_at_most(str(b), 99) == 2
+    state["finished"] = [[-4046.0, -1700.0, -3000.0]]  # reached once: first_above counts it
+    torch.save(state, b / "checkpoint.pt")
+    assert converged_at_most(str(b), 99) == 3
+    (b / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    assert converged_at_most(str(b), 99) == 3
+    assert converged_at_most(str(tmp_path / "never"), 8) == 8
+    f = tmp_path / "f"
+    summary = run(RunConfig("dyna_mlac", "hard", 3, (0, 1), planning_steps=4), str(f))
+    assert converged_at_most(str(f), 99) == summary["stats"]["first_above"]["n_converged"]
 
 
 def test_unreadable_checkpoint_and_bad_directories(tmp_path):

@@ -27,6 +27,7 @@ from .stats import first_above
 __all__ = [
     "RunProgress",
     "checkpoint_curves",
+    "converged_at_most",
     "curves_so_far",
     "run_progress",
     "status_table",
@@ -129,6 +130,29 @@ def curves_so_far(run_dir: str) -> tuple[list[list[float]], list[int]]:
         return [], []
     curves, _ = checkpoint_curves(ckpt)
     return curves, seeds[: len(curves)]
+
+
+def converged_at_most(run_dir: str, learners: int) -> int:
+    """The most learners of a run that can still end converged under ``first_above``: its
+    learners less those whose curves are complete without having reached the threshold — a
+    finished run's converged count, ``learners`` for a run that has not started (no
+    ``config.json``) or whose checkpoint does not load (the runner would start it again).
+
+    ``learners`` is the run's budget while it has no ``config.json``; otherwise its seeds count.
+    """
+    cfg_path = os.path.join(run_dir, "config.json")
+    if not os.path.exists(cfg_path):
+        return learners
+    with open(cfg_path) as f:
+        config = RunConfig.from_dict(json.load(f))
+    try:
+        curves, _ = curves_so_far(run_dir)
+    except Exception:  # an unreadable checkpoint: the run starts again, anything can happen
+        return len(config.seeds)
+    failed = sum(
+        len(c) >= config.episodes and first_above(c, config.threshold) is None for c in curves
+    )
+    return len(config.seeds) - failed
 
 
 def _checkpoint_progress(path: str, threshold: float, warn: bool) -> tuple[int, float, int] | None:

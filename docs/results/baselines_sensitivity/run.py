@@ -12,16 +12,20 @@ the sweep's report.md holds one row per cell. Resumable like any sweep.
 ``--pick`` runs nothing: it applies the check's rule
 (:func:`dynamlac_torch.experiments.comparison.pick_setting`) to each algorithm's finished cells
 and prints the winner and its ``BASELINE_OVERRIDES`` entry, marked provisional while cells of
-that algorithm are still unfinished.
+that algorithm are still unfinished, and decided once none of those can still reach the
+winner's converged count (their learners less those that used up their episodes below the
+threshold, read from their checkpoints).
 """
 
 import argparse
 import itertools
+import json
 import os
 
 from dynamlac_torch.experiments import run_sweep
 from dynamlac_torch.experiments.comparison import load_row, pick_setting
 from dynamlac_torch.experiments.grids import BASELINE_ALGORITHMS, Cell
+from dynamlac_torch.experiments.status import converged_at_most
 
 GAMMAS = (0.97, 0.99)
 UPDATES = (1, 4)
@@ -42,6 +46,8 @@ def pick(out: str, episodes: int) -> dict[str, str]:
     """Per algorithm, a line naming the rule's winner among its finished cells in ``out``."""
     if not os.path.isfile(os.path.join(out, "sweep.json")):
         raise SystemExit(f"--out: {out!r} holds no sensitivity sweep (no sweep.json)")
+    with open(os.path.join(out, "sweep.json")) as f:
+        seeds = json.load(f)["seeds"]
     lines = {}
     for algo in BASELINE_ALGORITHMS:
         mine = {c.name: c for c in cells(episodes) if c.algorithm == algo}
@@ -51,7 +57,20 @@ def pick(out: str, episodes: int) -> dict[str, str]:
             lines[algo] = f"{algo}: no finished cell yet (0/{len(mine)})"
             continue
         best = pick_setting(rows)
-        state = "final" if len(rows) == len(mine) else f"provisional, {len(rows)}/{len(mine)}"
+        # The winner is settled before its last cells finish once none of them can still
+        # reach its converged count: its learners less those already out of episodes without
+        # reaching the threshold (a tie could still win on rise time, so ties stay open).
+        rest = [d for d in done if not os.path.exists(os.path.join(d, "summary.json"))]
+        most = max((converged_at_most(d, len(seeds)) for d in rest), default=0)
+        if not rest:
+            state = "final"
+        elif most < best.first_above.n_converged:
+            state = (
+                f"decided at {len(rows)}/{len(mine)}: the unfinished cells can reach at most "
+                f"{most}/{len(seeds)} converged"
+            )
+        else:
+            state = f"provisional, {len(rows)}/{len(mine)}"
         lines[algo] = (
             f"{algo}: {best.label} ({state}; {best.first_above.n_converged}/"
             f"{best.first_above.n_runs} converged, last-10 {best.last10_mean:.0f}) -> "
