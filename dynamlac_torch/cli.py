@@ -218,7 +218,7 @@ def _compare(args: argparse.Namespace) -> int:
         if label in runs:
             raise ValueError(f"two runs are labelled {label!r}; label them LABEL=DIR")
         runs[label] = path
-    md, png = write_comparison(runs, args.out)
+    md, png = write_comparison(runs, args.out, partial=args.partial)
     with open(md) as f:
         print(f.read())
     print("\n".join(p for p in (md, png) if p))
@@ -458,6 +458,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     cmp_.add_argument("runs", nargs="+", metavar="[LABEL=]DIR", help="finished run directories")
     cmp_.add_argument("--out", required=True, help="output directory")
+    cmp_.add_argument(
+        "--partial",
+        action="store_true",
+        help="a sharded sweep cell not finished yet enters with its finished shards so far, "
+        "labelled '(B of N learners)'",
+    )
     cmp_.set_defaults(func=_compare)
 
     sh = sub.add_parser(

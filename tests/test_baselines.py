@@ -304,6 +304,23 @@ def test_baseline_overrides_follow_the_committed_check():
         assert BASELINE_OVERRIDES[algo] == (picked if settled else ()), line
 
 
+def test_steps_to_threshold_with_none_one_and_several_converged():
+    """Env steps to the threshold: rise episodes × 100 control steps, with the 95% CI when it
+    exists — one converged learner has none (it printed a TypeError before)."""
+    from dynamlac_torch.experiments.comparison import ComparisonRow
+    from dynamlac_torch.experiments.stats import cell_stats
+
+    def steps(rises):
+        fa = cell_stats(rises)
+        return ComparisonRow("x", "hard", 300, fa, fa, -2000.0, None, 1.0).steps_to_threshold
+
+    assert steps([None, None]) == "– (0/2)"
+    assert steps([230, None]) == "23000"
+    st = cell_stats([40, 60])
+    want = f"5000 [{st.ci_low * 100:.0f}, {st.ci_high * 100:.0f}]"
+    assert steps([40, 60]) == want and st.ci_low < 50 < st.ci_high
+
+
 def test_pick_setting_ranks_by_converged_then_rise_then_last10():
     """The sensitivity check's rule: most converged, then lower mean rise time, then (nothing
     converged, or still tied) the higher last-10 greedy return; the first of equals wins."""

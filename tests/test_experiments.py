@@ -695,6 +695,39 @@ def test_sharded_sweep_equals_unsharded_locally(tmp_path):
         assert a == b, c.name
 
 
+def test_compare_partial_takes_a_sharded_cells_finished_shards(tmp_path, capsys):
+    """``dynamlac compare --partial``: a cell with 2 of its 3 one-learner shards finished enters
+    as those two learners — the rise-time stats and last-10 returns of an unsharded run of
+    their seeds, the shards' summed wall time — labelled "(2 of 3 learners)"; without
+    ``--partial`` the unfinished cell is refused, naming the option."""
+    from dynamlac_torch.experiments.comparison import finished_shards, load_row
+
+    cell = Cell("fig2a", "sac", "hard", 3)
+    out = tmp_path / "split"
+    kw = dict(seeds=3, jobs=1, progress=False, cells=[cell], shard_seeds=1)
+    run_sweep("fig2a", str(out), shard_index=[2, 0], **kw)
+    cell_dir = str(out / "cells" / cell.name)
+    shards = finished_shards(cell_dir)
+    assert [os.path.basename(d) for d in shards] == ["seeds_0-0", "seeds_2-2"]
+    ref = str(tmp_path / "ref")
+    run(cell_config(cell, [0, 2]), ref)
+    got, want = load_row(cell_dir, partial=True), load_row(ref)
+    assert got.label == "sac_hard (2 of 3 learners)"
+    assert (got.first_above, got.k_in_a_row) == (want.first_above, want.k_in_a_row)
+    assert got.last10_mean == want.last10_mean and got.episodes == want.episodes == 3
+    walls = sum(load_summary(d)["wall_time_s"] for d in shards)
+    assert got.wall_per_learner_episode_s == pytest.approx(walls / 6, rel=1e-12)
+    with pytest.raises(FileNotFoundError, match="--partial"):
+        load_row(cell_dir)
+    assert (
+        main(
+            ["compare", f"SAC={cell_dir}", "ref=" + ref, "--out", str(tmp_path / "c"), "--partial"]
+        )
+        == 0
+    )
+    assert "| SAC (2 of 3 learners) | 3 |" in capsys.readouterr().out
+
+
 def test_shard_index_runs_only_its_shards_and_the_last_merges(tmp_path):
     """--shard-index: two sittings, each running one shard of every cell, leave the first's
     cells unmerged and the second's merged — equal to a sweep run in one go."""

@@ -15,6 +15,7 @@ Every row is one finished cell (a sweep's ``cells/<name>`` or a ``dynamlac train
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import statistics
@@ -23,13 +24,16 @@ from dataclasses import dataclass
 import torch
 
 from .files import atomic_write_text
-from .runner import load_summary, read_curves
+from .grids import Cell
+from .runner import RunConfig, load_summary, read_curves, summarize_curves
 from .stats import CellStats
 
 __all__ = [
     "ComparisonRow",
     "comparison_row",
     "comparison_table",
+    "finished_shards",
+    "load_results",
     "load_row",
     "pick_setting",
     "plot_comparison",
@@ -60,6 +64,8 @@ class ComparisonRow:
         fa = self.first_above
         if fa.mean is None:
             return f"– ({fa.n_converged}/{fa.n_runs})"
+        if fa.ci_low is None:  # one learner converged: no interval
+            return f"{fa.mean * EPISODE_STEPS:.0f}"
         return (
             f"{fa.mean * EPISODE_STEPS:.0f} [{fa.ci_low * EPISODE_STEPS:.0f}, "
             f"{fa.ci_high * EPISODE_STEPS:.0f}]"
@@ -117,14 +123,85 @@ def comparison_row(label: str, summary: dict, curves: torch.Tensor) -> Compariso
     )
 
 
-def load_row(run_dir: str, label: str | None = None) -> ComparisonRow:
-    """The row of a finished run directory (a sweep cell or a ``dynamlac train`` output)."""
+def finished_shards(cell_dir: str) -> list[str]:
+    """A sharded sweep cell's finished shard directories (``cells/<cell>/shards/seeds_a-b``
+    with a checked ``summary.json``), in seed order; empty for an unsharded directory."""
+    root = os.path.join(cell_dir, "shards")
+    if not os.path.isdir(root):
+        return []
+    done = [os.path.join(root, sub) for sub in os.listdir(root)]
+    done = [d for d in done if load_summary(d, warn=False) is not None]
+    # directory names sort as text, seeds as numbers
+    return sorted(done, key=lambda d: int(os.path.basename(d).split("_", 1)[1].split("-")[0]))
+
+
+def _cell_learners(cell_dir: str) -> int | None:
+    """The learner count of the sweep cell ``<out>/cells/<cell>`` from ``<out>/sweep.json``
+    (None for a directory that is not a sweep's cell)."""
+    cells_dir = os.path.dirname(os.path.normpath(cell_dir))
+    meta_path = os.path.join(os.path.dirname(cells_dir), "sweep.json")
+    if os.path.basename(cells_dir) != "cells" or not os.path.exists(meta_path):
+        return None
+    with open(meta_path) as f:
+        meta = json.load(f)
+    name = os.path.basename(os.path.normpath(cell_dir))
+    for cell in (Cell.from_dict(c) for c in meta["cells"]):
+        if cell.name == name:
+            return len(cell.seeds(meta["seeds"]))
+    return None
+
+
+def load_results(run_dir: str, *, partial: bool = False) -> tuple[dict, torch.Tensor, str]:
+    """A finished run's ``summary.json`` and greedy-return curves [B, E], with a note for its
+    label ("" for a finished run).
+
+    With ``partial``, a sharded sweep cell that is not finished yet gives its finished shards
+    so far, in seed order: their curves, the rise times and statistics of those learners
+    (:func:`~dynamlac_torch.experiments.runner.summarize_curves`, as the merged cell computes
+    them), their summed wall time, and the note ``"(B of N learners)"``. Shards finish in seed
+    order of their own accord, not by their outcome, so the learners so far are a smaller
+    sample of the cell, not a selected one.
+
+    Raises:
+        FileNotFoundError: nothing finished there (naming ``partial`` when it would help).
+    """
     summary = load_summary(run_dir)
-    if summary is None:
-        raise FileNotFoundError(f"{run_dir!r} holds no finished run (summary.json)")
-    return comparison_row(
-        label or os.path.basename(os.path.normpath(run_dir)), summary, read_curves(run_dir)
+    if summary is not None:
+        return summary, read_curves(run_dir), ""
+    shards = finished_shards(run_dir) if partial else []
+    if not shards:
+        hint = ""
+        if not partial and os.path.isdir(os.path.join(run_dir, "shards")):
+            hint = (
+                "; its finished shards so far can be compared with partial=True "
+                "(dynamlac compare --partial)"
+            )
+        raise FileNotFoundError(f"{run_dir!r} holds no finished run (summary.json){hint}")
+    summaries = [load_summary(d, warn=False) for d in shards]
+    curves = torch.cat([read_curves(d) for d in shards], dim=0)
+    config = RunConfig.from_dict(
+        dict(summaries[0]["config"], seeds=[x for s in summaries for x in s["config"]["seeds"]])
     )
+    summary = summarize_curves(curves, config) | {
+        "config": config.to_dict(),
+        "wall_time_s": sum(float(s["wall_time_s"]) for s in summaries),
+    }
+    total = _cell_learners(run_dir)
+    note = f"({curves.shape[0]} of {total} learners)" if total else f"({curves.shape[0]} learners)"
+    return summary, curves, note
+
+
+def load_row(run_dir: str, label: str | None = None, *, partial: bool = False) -> ComparisonRow:
+    """The row of a finished run directory (a sweep cell or a ``dynamlac train`` output); with
+    ``partial``, also of a sharded cell's finished shards so far, its label ending in
+    ``(B of N learners)`` (:func:`load_results`)."""
+    summary, curves, note = load_results(run_dir, partial=partial)
+    label = label or os.path.basename(os.path.normpath(run_dir))
+    return comparison_row(_with_note(label, note), summary, curves)
+
+
+def _with_note(label: str, note: str) -> str:
+    return f"{label} {note}" if note else label
 
 
 def comparison_table(rows: list[ComparisonRow], fmt: str = "md") -> str:
@@ -180,12 +257,15 @@ def plot_comparison(
 
 
 def write_comparison(
-    run_dirs: dict[str, str], out: str, *, title: str | None = None
+    run_dirs: dict[str, str], out: str, *, title: str | None = None, partial: bool = False
 ) -> tuple[str, str | None]:
     """``comparison.md``, ``comparison.rst`` (the same table for Sphinx) and, with matplotlib,
     ``comparison.png`` in ``out`` for the labelled run directories (all of one setting);
-    returns the Markdown's and the figure's paths."""
-    rows = [load_row(d, label) for label, d in run_dirs.items()]
+    returns the Markdown's and the figure's paths. ``partial``: sharded cells not finished
+    yet enter with their finished shards so far (:func:`load_results`), labelled so."""
+    results = {label: load_results(d, partial=partial) for label, d in run_dirs.items()}
+    labels = {label: _with_note(label, note) for label, (_, _, note) in results.items()}
+    rows = [comparison_row(labels[k], s, c) for k, (s, c, _) in results.items()]
     settings = {r.setting for r in rows}
     if len(settings) != 1:
         raise ValueError(f"the runs must share one setting, got {sorted(settings)}")
@@ -197,10 +277,9 @@ def write_comparison(
     atomic_write_text(os.path.join(out, "comparison.rst"), comparison_table(rows, "rst"))
     png = None
     try:
-        summary = load_summary(next(iter(run_dirs.values())))
         png = plot_comparison(
-            {label: read_curves(d) for label, d in run_dirs.items()},
-            summary["threshold"],
+            {labels[k]: c for k, (_, c, _) in results.items()},
+            next(iter(results.values()))[0]["threshold"],
             os.path.join(out, "comparison.png"),
             title,
         )
