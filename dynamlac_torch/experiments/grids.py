@@ -285,7 +285,8 @@ BASELINE_EPISODES = 300
 BASELINE_NORMAL_SEEDS = 16
 #: The hyper-parameters the full cells run with (DeepRLParams overrides): torchrl's published
 #: settings unless the sensitivity check (docs/comparison.rst) picked others. TD3's pick was
-#: decided at 15 of its 16 cells (none left could reach its 8/8); soft-AC's is still running.
+#: decided with 7 of its 8 cells finished (the last could no longer reach its 8/8) and is final;
+#: soft-AC's check is still running.
 BASELINE_OVERRIDES: dict[str, tuple[tuple[str, Any], ...]] = {
     "torchrl_soft_ac": (),
     "torchrl_td3": (("gamma", 0.99), ("updates_per_step", 4), ("warmup_frames", 1000)),
