@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import torch
 
 from .files import atomic_write_text
-from .grids import Cell
+from .grids import Cell, shard_first_seed
 from .runner import RunConfig, load_summary, read_curves, summarize_curves
 from .stats import CellStats
 
@@ -131,8 +131,7 @@ def finished_shards(cell_dir: str) -> list[str]:
         return []
     done = [os.path.join(root, sub) for sub in os.listdir(root)]
     done = [d for d in done if load_summary(d, warn=False) is not None]
-    # directory names sort as text, seeds as numbers
-    return sorted(done, key=lambda d: int(os.path.basename(d).split("_", 1)[1].split("-")[0]))
+    return sorted(done, key=lambda d: shard_first_seed(os.path.basename(d)))
 
 
 def _cell_learners(cell_dir: str) -> int | None:

@@ -278,6 +278,12 @@ def _fig3(preset: str) -> list[Cell]:
     return cells
 
 
+def shard_first_seed(name: str) -> int:
+    """The first seed of a shard directory ``seeds_a-b`` (shards sort by it: their names sort
+    as text, seeds as numbers)."""
+    return int(name.removeprefix("seeds_").split("-")[0])
+
+
 #: torchrl's deep baselines (issue 17, docs/comparison.rst): learning episodes per cell and
 #: the normal setting's learner count (the hard setting runs the sweep's 32).
 BASELINE_ALGORITHMS = ("torchrl_soft_ac", "torchrl_td3")

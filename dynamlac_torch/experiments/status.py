@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import torch
 
-from .grids import Cell
+from .grids import Cell, shard_first_seed
 from .runner import RunConfig, load_summary, read_curves
 from .stats import first_above
 
@@ -247,8 +247,7 @@ def _shard_progress(cell_dir: str, cell_name: str, now: float, warn: bool) -> li
             label = sub.replace("seeds_", "seeds ", 1)
             name = f"{cell_name} {label}"
             rows.append(run_progress(d, name=name, shard_of=cell_name, now=now, warn=warn))
-    # in seed order (directory names sort as text, seeds as numbers)
-    return sorted(rows, key=lambda r: int(r.name.rsplit(" ", 1)[1].split("-")[0]))
+    return sorted(rows, key=lambda r: shard_first_seed(os.path.basename(r.path)))
 
 
 def sweep_status(out: str, *, now: float | None = None, warn: bool = True) -> list[RunProgress]:
