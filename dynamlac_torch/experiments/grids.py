@@ -292,9 +292,10 @@ BASELINE_NORMAL_SEEDS = 16
 #: The hyper-parameters the full cells run with (DeepRLParams overrides): torchrl's published
 #: settings unless the sensitivity check (docs/comparison.rst) picked others. TD3's pick was
 #: decided with 7 of its 8 cells finished (the last could no longer reach its 8/8) and is final;
-#: soft-AC's check is still running.
+#: soft-AC's was decided with 6 of its 8 finished (neither of the other two could still reach
+#: the winner's 6/8).
 BASELINE_OVERRIDES: dict[str, tuple[tuple[str, Any], ...]] = {
-    "torchrl_soft_ac": (),
+    "torchrl_soft_ac": (("gamma", 0.97), ("updates_per_step", 4), ("warmup_frames", 1000)),
     "torchrl_td3": (("gamma", 0.99), ("updates_per_step", 4), ("warmup_frames", 1000)),
 }
 
